@@ -1,0 +1,267 @@
+"""Typed, validated, frozen configuration of the warehouse environment.
+
+Every field has a unit and a description; unknown keys are errors. Configs load from YAML files
+in ``configs/env/`` and accept dotted overrides such as ``n_robots=8`` or ``robot.v_max=1.5``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from acodwa_env.errors import ConfigError
+from acodwa_env.kinematics import DriveLimits
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class RobotConfig(_Frozen):
+    """Geometry, mass and drive limits of a handling robot (the paper: 0.7 x 0.5 m, 2 m/s)."""
+
+    length: float = Field(0.7, gt=0, le=5, description="footprint length along heading, m")
+    width: float = Field(0.5, gt=0, le=5, description="footprint width, m")
+    mass: float = Field(100.0, gt=0, le=10_000, description="mass of the loaded robot, kg")
+    v_min: float = Field(0.0, ge=-2.0, le=0.0, description="lowest linear velocity, m/s")
+    v_max: float = Field(2.0, gt=0, le=10, description="highest linear velocity, m/s")
+    w_max: float = Field(2.5, gt=0, le=10, description="highest angular speed, rad/s")
+    a_lin: float = Field(1.0, gt=0, le=20, description="linear acceleration, m/s^2")
+    a_brake: float = Field(1.0, gt=0, le=20, description="linear deceleration, m/s^2")
+    alpha: float = Field(3.0, gt=0, le=50, description="angular acceleration, rad/s^2")
+    max_force: float = Field(
+        1500.0, gt=0, description="traction force bound of the drive joint, N (tank pattern)"
+    )
+    max_torque: float = Field(1500.0, gt=0, description="torque bound of the drive joint, N m")
+
+    @property
+    def limits(self) -> DriveLimits:
+        """The drive limits shared with the planners."""
+        return DriveLimits(self.v_min, self.v_max, self.w_max, self.a_lin, self.a_brake, self.alpha)
+
+    @property
+    def radius(self) -> float:
+        """Half-diagonal of the footprint, m (circle that contains the robot)."""
+        return 0.5 * math.hypot(self.length, self.width)
+
+
+class LidarConfig(_Frozen):
+    """Planar range sensor centred on the robot."""
+
+    n_rays: int = Field(32, ge=1, le=1024, description="number of rays")
+    fov: float = Field(
+        2 * math.pi, gt=0, le=2 * math.pi, description="field of view, rad, centred on heading"
+    )
+    range: float = Field(5.0, gt=0, le=100, description="maximum range, m")
+    noise_std: float = Field(0.0, ge=0, le=1, description="Gaussian range noise, m")
+
+
+class PhysicsConfig(_Frozen):
+    """Time stepping and contact settings of the pymunk world."""
+
+    dt: float = Field(0.1, gt=0, le=1, description="control period, s")
+    substeps: int = Field(4, ge=1, le=100, description="physics steps per control step")
+    collision_slop: float = Field(0.01, ge=0, le=0.1, description="allowed overlap, m")
+    debounce: float = Field(
+        0.2, ge=0, le=10, description="separation needed before a pair counts again, s"
+    )
+    near_miss_distance: float = Field(
+        0.1, ge=0, le=2, description="footprint clearance that counts as a near miss, m"
+    )
+
+
+class ObstacleConfig(_Frozen):
+    """Moving obstacles that are not agents: workers (circles) and carts (boxes)."""
+
+    n_workers: int = Field(0, ge=0, le=256, description="number of walking workers")
+    worker_radius: float = Field(0.25, gt=0, le=2, description="worker radius, m")
+    worker_speed: float = Field(1.0, ge=0, le=5, description="worker walking speed, m/s")
+    n_carts: int = Field(0, ge=0, le=256, description="number of pushed carts")
+    cart_length: float = Field(1.0, gt=0, le=5, description="cart length, m")
+    cart_width: float = Field(0.6, gt=0, le=5, description="cart width, m")
+    cart_speed: float = Field(0.6, ge=0, le=5, description="cart speed, m/s")
+    route: Literal["random_waypoints", "patrol"] = Field(
+        "random_waypoints",
+        description="random_waypoints: walk A* routes to random free cells; patrol: back and "
+        "forth between two random free cells",
+    )
+
+
+class TaskConfig(_Frozen):
+    """How robots get starts and goals."""
+
+    mode: Literal["single", "handling"] = Field(
+        "single",
+        description="single: one goal per robot, the episode ends at arrival; handling: a robot "
+        "that arrives gets its next task (pick-up shelf face <-> drop-off station)",
+    )
+    starts: list[tuple[float, float, float]] | None = Field(
+        None, description="explicit start poses (x m, y m, theta rad), one per robot"
+    )
+    goals: list[tuple[float, float]] | None = Field(
+        None, description="explicit goals (x m, y m), one per robot"
+    )
+    scenario: str | None = Field(None, description="MovingAI .scen file for starts and goals")
+    scenario_offset: int = Field(0, ge=0, description="first scenario row used")
+    min_distance: float = Field(
+        5.0, ge=0, description="minimum start-goal straight distance for random tasks, m"
+    )
+    goal_tolerance: float = Field(0.3, gt=0, le=5, description="arrival radius, m")
+
+
+class RewardConfig(_Frozen):
+    """Weights of the named reward terms (see WarehouseEnv's docstring)."""
+
+    progress: float = Field(1.0, description="per metre of shortest-path distance gained")
+    goal: float = Field(10.0, description="on reaching a goal")
+    collision_robot: float = Field(-5.0, description="per new robot-robot collision event")
+    collision_static: float = Field(-2.0, description="per new robot-shelf/wall event")
+    collision_obstacle: float = Field(-5.0, description="per new robot-worker/cart event")
+    time: float = Field(-0.01, description="per control step")
+
+
+class EnvConfig(_Frozen):
+    """Complete configuration of a :class:`acodwa_env.env.WarehouseEnv`."""
+
+    layout: str = Field("paper_30x30", description="packaged layout name or map file path")
+    cell_size: float = Field(1.0, gt=0, le=10, description="cell size of ASCII/MovingAI maps, m")
+    n_robots: int = Field(4, ge=1, le=512, description="number of robots (agents)")
+    max_cycles: int = Field(600, ge=1, le=1_000_000, description="control steps per episode")
+    robot: RobotConfig = Field(default_factory=RobotConfig)
+    lidar: LidarConfig = Field(default_factory=LidarConfig)
+    physics: PhysicsConfig = Field(default_factory=PhysicsConfig)
+    obstacles: ObstacleConfig = Field(default_factory=ObstacleConfig)
+    tasks: TaskConfig = Field(default_factory=TaskConfig)
+    rewards: RewardConfig = Field(default_factory=RewardConfig)
+    finished_robots: Literal["obstacle", "remove"] = Field(
+        "obstacle", description="obstacle: robots that arrived stay parked; remove: they vanish"
+    )
+    terminate_on_collision: bool = Field(False, description="end a robot's episode on contact")
+    observation: Literal["dict", "flat"] = Field(
+        "dict", description="dict observations, or one flat normalised Box for MLP learners"
+    )
+    render_lidar: bool = Field(False, description="draw lidar rays in renders")
+    render_size: int = Field(600, ge=64, le=4096, description="rendered frame edge, pixels")
+
+    @model_validator(mode="after")
+    def _check_tasks(self) -> EnvConfig:
+        for key in ("starts", "goals"):
+            val = getattr(self.tasks, key)
+            if val is not None and len(val) != self.n_robots:
+                raise ValueError(
+                    f"tasks.{key} has {len(val)} entries but n_robots is {self.n_robots}; "
+                    "give one per robot"
+                )
+        return self
+
+
+def _format_validation_error(exc: ValidationError, where: str) -> str:
+    lines = [f"invalid configuration{where}:"]
+    for err in exc.errors():
+        loc = ".".join(str(p) for p in err["loc"]) or "<root>"
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key (check the spelling; see the config class for allowed keys)"
+        elif err["type"] == "literal_error":
+            msg = f"{msg}; got {err.get('input')!r}"
+        else:
+            msg = f"{msg}; got {err.get('input')!r}"
+        lines.append(f"  {loc}: {msg}")
+    return "\n".join(lines)
+
+
+def parse_overrides(overrides: Iterable[str] | Mapping[str, Any]) -> dict[str, Any]:
+    """Turns dotted overrides (``"robot.v_max=1.5"``) into a nested dict.
+
+    Args:
+        overrides: strings ``key.sub=value`` (values parsed as YAML) or a mapping of dotted keys.
+
+    Returns:
+        A nested dict ready to merge into a config dict.
+
+    Raises:
+        ConfigError: if a string has no ``=``.
+    """
+    items: list[tuple[str, Any]] = []
+    if isinstance(overrides, Mapping):
+        items = list(overrides.items())
+    else:
+        for item in overrides:
+            if "=" not in item:
+                raise ConfigError(f"override {item!r} must look like key=value (n_robots=8)")
+            key, raw = item.split("=", 1)
+            items.append((key.strip(), yaml.safe_load(raw)))
+    nested: dict[str, Any] = {}
+    for key, value in items:
+        parts = key.split(".")
+        node = nested
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"override {key!r} conflicts with another override")
+        node[parts[-1]] = value
+    return nested
+
+
+def deep_merge(base: Mapping[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
+    """Recursively merges ``extra`` into a copy of ``base``."""
+    out = dict(base)
+    for k, v in extra.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
+            out[k] = deep_merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def load_config(
+    source: str | Path | Mapping[str, Any] | EnvConfig | None = None,
+    overrides: Iterable[str] | Mapping[str, Any] | None = None,
+) -> EnvConfig:
+    """Builds a validated :class:`EnvConfig`.
+
+    Args:
+        source: a YAML path, a dict, an existing config, or None for the defaults.
+        overrides: dotted overrides applied on top (``["n_robots=8"]`` or ``{"n_robots": 8}``).
+
+    Returns:
+        The frozen config.
+
+    Raises:
+        ConfigError: on a missing file, invalid YAML, an unknown key or an invalid value; the
+            message names each offending key.
+    """
+    where = ""
+    if source is None:
+        data: dict[str, Any] = {}
+    elif isinstance(source, EnvConfig):
+        data = source.model_dump()
+    elif isinstance(source, Mapping):
+        data = dict(source)
+    else:
+        path = Path(source)
+        where = f" in {path}"
+        if not path.exists():
+            raise ConfigError(f"config file {path} does not exist")
+        try:
+            loaded = yaml.safe_load(path.read_text())
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"config file {path} is not valid YAML: {exc}") from exc
+        if loaded is None:
+            loaded = {}
+        if not isinstance(loaded, dict):
+            raise ConfigError(
+                f"config file {path} must hold a mapping, got {type(loaded).__name__}"
+            )
+        data = loaded
+    if overrides:
+        data = deep_merge(data, parse_overrides(overrides))
+    try:
+        return EnvConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(_format_validation_error(exc, where)) from None

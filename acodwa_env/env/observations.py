@@ -1,0 +1,115 @@
+"""Observation spaces and their construction from the world state.
+
+Dict observation (all float32):
+
+==========  =========  ===========================================================
+key         shape      meaning
+==========  =========  ===========================================================
+lidar       (n_rays,)  ranges, m, in [0, lidar.range]
+goal        (2,)       current goal in the robot frame (forward, left), m
+velocity    (2,)       measured (v m/s, w rad/s), clipped to the drive limits
+pose        (3,)       own pose (x m, y m, theta rad in [-pi, pi))
+==========  =========  ===========================================================
+
+The flat observation concatenates ``lidar / range``, ``goal / diag``, ``v / v_max``,
+``w / w_max``, ``cos theta``, ``sin theta``, ``(x - x0) / W * 2 - 1`` and ``(y - y0) / H * 2 - 1``
+(all in [-1, 1]), ``diag`` being the site diagonal.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from acodwa_env.config import EnvConfig
+from acodwa_env.grid import OccupancyGrid
+
+F32 = np.float32
+
+
+class ObservationBuilder:
+    """Builds the spaces once and fills observations from arrays.
+
+    Args:
+        config: the environment configuration.
+        grid: the floor plan (for the pose and goal bounds).
+    """
+
+    def __init__(self, config: EnvConfig, grid: OccupancyGrid) -> None:
+        self.config = config
+        x0, y0, x1, y1 = grid.extent
+        self.extent = (x0, y0, x1, y1)
+        self.diag = math.hypot(x1 - x0, y1 - y0)
+        r = config.robot
+        lid = config.lidar
+        self.range = lid.range
+        self.v_lo, self.v_hi = r.v_min, r.v_max
+        self.w_max = r.w_max
+        self.dict_space = spaces.Dict(
+            {
+                "lidar": spaces.Box(0.0, lid.range, (lid.n_rays,), F32),
+                "goal": spaces.Box(-self.diag, self.diag, (2,), F32),
+                "velocity": spaces.Box(
+                    np.array([r.v_min, -r.w_max], F32), np.array([r.v_max, r.w_max], F32)
+                ),
+                "pose": spaces.Box(
+                    np.array([x0, y0, -math.pi], F32), np.array([x1, y1, math.pi], F32)
+                ),
+            }
+        )
+        self.flat_dim = lid.n_rays + 8
+        self.flat_space = spaces.Box(-1.0, 1.0, (self.flat_dim,), F32)
+        self.space = self.flat_space if config.observation == "flat" else self.dict_space
+
+    def build(
+        self,
+        scans: NDArray[np.float64],
+        poses: NDArray[np.float64],
+        vel: NDArray[np.float64],
+        goals: NDArray[np.float64],
+        indices: NDArray[np.int64],
+    ) -> list[dict[str, NDArray[np.float32]] | NDArray[np.float32]]:
+        """The observations of robots ``indices``, vectorised.
+
+        Args:
+            scans: (n, n_rays) lidar ranges.
+            poses: (n, 3) poses.
+            vel: (n, 2) measured velocities.
+            goals: (n, 2) world goals.
+            indices: robots to observe.
+
+        Returns:
+            One dict (or flat array) per index, inside :attr:`space`.
+        """
+        p = poses[indices]
+        th = (p[:, 2] + math.pi) % (2 * math.pi) - math.pi
+        th = np.where(th >= math.pi, -math.pi, th)
+        c, s = np.cos(th), np.sin(th)
+        d = goals[indices] - p[:, :2]
+        gx = np.clip(c * d[:, 0] + s * d[:, 1], -self.diag, self.diag)
+        gy = np.clip(-s * d[:, 0] + c * d[:, 1], -self.diag, self.diag)
+        v = np.clip(vel[indices, 0], self.v_lo, self.v_hi)
+        w = np.clip(vel[indices, 1], -self.w_max, self.w_max)
+        x0, y0, x1, y1 = self.extent
+        x = np.clip(p[:, 0], x0, x1)
+        y = np.clip(p[:, 1], y0, y1)
+        lidar = np.clip(scans[indices], 0.0, self.range).astype(F32)
+        if self.config.observation == "flat":
+            tail = np.column_stack(
+                [
+                    gx / self.diag, gy / self.diag, v / max(self.v_hi, 1e-9), w / self.w_max,
+                    c, s, 2 * (x - x0) / (x1 - x0) - 1, 2 * (y - y0) / (y1 - y0) - 1,
+                ]
+            ).astype(F32)  # fmt: skip
+            flat = np.clip(np.concatenate([lidar / F32(self.range), tail], axis=1), -1.0, 1.0)
+            return list(flat)
+        goal = np.column_stack([gx, gy]).astype(F32)
+        velocity = np.column_stack([v, w]).astype(F32)
+        pose = np.column_stack([x, y, th]).astype(F32)
+        return [
+            {"lidar": lidar[k], "goal": goal[k], "velocity": velocity[k], "pose": pose[k]}
+            for k in range(len(indices))
+        ]

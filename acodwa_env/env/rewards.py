@@ -1,0 +1,133 @@
+"""Named reward terms and the shortest-path distance-to-goal they use.
+
+=================  ================================================================
+term               value per step
+=================  ================================================================
+progress           weight x (d_prev - d_now), d = shortest-path distance to the goal
+goal               weight on reaching a goal
+collision_robot    weight x new robot-robot events
+collision_static   weight x new robot-shelf/wall events
+collision_obstacle weight x new robot-worker/cart events
+time               weight (every step)
+=================  ================================================================
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+from numpy.typing import NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from acodwa_env.config import RewardConfig
+from acodwa_env.grid import OccupancyGrid
+
+TERMS = (
+    "progress", "goal", "collision_robot", "collision_static", "collision_obstacle", "time",
+)  # fmt: skip
+
+
+class GoalDistance:
+    """Geodesic distance to goal cells on the 8-connected grid, cached per goal.
+
+    The distance at a point p is min over the free cells c around p of
+    ``D(c) + |p - centre(c)|``, which is continuous across cell boundaries.
+
+    Args:
+        grid: the floor plan.
+    """
+
+    def __init__(self, grid: OccupancyGrid) -> None:
+        self.grid = grid
+        h, w = grid.occupied.shape
+        self.shape = (h, w)
+        rows, cols, vals = [], [], []
+        for c in grid.free_cells():
+            a = int(c[1]) * w + int(c[0])
+            for n, cost in grid.neighbours((int(c[0]), int(c[1]))):
+                rows.append(a)
+                cols.append(n[1] * w + n[0])
+                vals.append(cost)
+        self.graph = coo_matrix((vals, (rows, cols)), shape=(h * w, h * w)).tocsr()
+        self._cache: dict[tuple[int, int], NDArray[np.float64]] = {}
+        self._stack_keys: list[tuple[int, int]] = []
+        self._stack = np.zeros((0, h, w))
+
+    def field(self, goal_cell: tuple[int, int]) -> NDArray[np.float64]:
+        """Distance (h, w) from every cell to ``goal_cell`` (inf where unreachable)."""
+        f = self._cache.get(goal_cell)
+        if f is None:
+            h, w = self.shape
+            f = dijkstra(self.graph, indices=goal_cell[1] * w + goal_cell[0]).reshape(h, w)
+            if len(self._cache) > 256:
+                self._cache.clear()
+            self._cache[goal_cell] = f
+        return f
+
+    def distance(self, xy: NDArray[np.float64], goals: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Shortest-path distance (n,) from points (n, 2) to goals (n, 2)."""
+        g = self.grid
+        if len(xy) == 0:
+            return np.zeros(0)
+        keys = [g.world_to_cell(float(x), float(y)) for x, y in goals]
+        if keys != self._stack_keys:
+            self._stack = np.stack([self.field(k) for k in keys])
+            self._stack_keys = keys
+        return _geodesic(
+            np.ascontiguousarray(xy, dtype=np.float64), np.asarray(goals, dtype=np.float64),
+            self._stack, g.resolution, g.origin[0], g.origin[1],
+        )  # fmt: skip
+
+
+@nb.njit(cache=True)
+def _geodesic(xy, goals, stack, res, ox, oy):
+    n = xy.shape[0]
+    h, w = stack.shape[1], stack.shape[2]
+    out = np.empty(n)
+    for i in range(n):
+        cx = int(np.floor((xy[i, 0] - ox) / res))
+        cy = int(np.floor((xy[i, 1] - oy) / res))
+        best = np.inf
+        for dx in range(-1, 2):
+            for dy in range(-1, 2):
+                nx = cx + dx
+                ny = cy + dy
+                if 0 <= nx < w and 0 <= ny < h:
+                    f = stack[i, ny, nx]
+                    if np.isfinite(f):
+                        wx = ox + (nx + 0.5) * res
+                        wy = oy + (ny + 0.5) * res
+                        d = f + np.hypot(xy[i, 0] - wx, xy[i, 1] - wy)
+                        best = min(best, d)
+        if not np.isfinite(best):
+            best = np.hypot(xy[i, 0] - goals[i, 0], xy[i, 1] - goals[i, 1])
+        out[i] = best
+    return out
+
+
+def reward_terms(
+    weights: RewardConfig,
+    progress: float,
+    reached: bool,
+    events: NDArray[np.int64],
+) -> dict[str, float]:
+    """Named reward terms of one robot for one step.
+
+    Args:
+        weights: the term weights.
+        progress: shortest-path distance gained this step, m.
+        reached: whether the robot reached a goal this step.
+        events: new collision events (robot, static, obstacle).
+
+    Returns:
+        Term name -> weighted value; the reward is their sum.
+    """
+    return {
+        "progress": weights.progress * progress,
+        "goal": weights.goal if reached else 0.0,
+        "collision_robot": weights.collision_robot * float(events[0]),
+        "collision_static": weights.collision_static * float(events[1]),
+        "collision_obstacle": weights.collision_obstacle * float(events[2]),
+        "time": weights.time,
+    }

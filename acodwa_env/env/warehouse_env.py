@@ -1,0 +1,471 @@
+"""The PettingZoo parallel environment of the paper's multi-robot warehouse."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+from pettingzoo import ParallelEnv
+
+from acodwa_env.config import EnvConfig, load_config
+from acodwa_env.env.observations import ObservationBuilder
+from acodwa_env.env.rendering import Overlay, Renderer
+from acodwa_env.env.rewards import TERMS, GoalDistance, reward_terms
+from acodwa_env.env.tasks import TaskSampler
+from acodwa_env.errors import ActionError
+from acodwa_env.kinematics import decode_actions
+from acodwa_env.layouts import Layout, load_layout
+from acodwa_env.policy import EpisodeContext
+from acodwa_env.sim.contacts import KINDS
+from acodwa_env.sim.world import World
+
+
+class WarehouseEnv(ParallelEnv):
+    """Multi-robot warehouse with shelves, moving workers and differential-drive robots.
+
+    ## Description
+    The site of "Obstacle avoidance path of wheeled agricultural handling robots in warehouse
+    based on improved ACO-DWA algorithm": a grid of shelves (packaged ``paper_30x30``: 30 m x
+    30 m, 1 m cells, 2 m aisles) simulated with pymunk. Robots are 0.7 x 0.5 m, 100 kg dynamic
+    bodies pulled by a kinematic control body through force-bounded joints (pymunk's tank
+    pattern), so they stop at shelves and can be pushed. Workers (circles) and carts (boxes)
+    walk scripted routes along the aisles. Each robot drives to its goal; in handling mode it
+    then receives the next task (pick-up shelf face <-> drop-off station).
+
+    ## Agents
+    ``robot_0 ... robot_{n-1}``. A robot leaves ``agents`` when it reaches its goal (single mode),
+    when it collides with ``terminate_on_collision``, or at ``max_cycles``. A finished robot
+    stays parked as an obstacle (``finished_robots="obstacle"``) or vanishes (``"remove"``).
+
+    ## Action space
+    ``Box(-1, 1, (2,), float32)`` per robot, decoded by
+    :func:`acodwa_env.kinematics.decode_action` into a (v, w) target with
+    ``v = v_min + (a0 + 1)/2 (v_max - v_min)``, ``w = a1 w_max`` (defaults v in [0, 2] m/s,
+    w in [-2.5, 2.5] rad/s). The drive then applies the acceleration window
+    (a_lin = a_brake = 1 m/s², alpha = 3 rad/s²). Finite values outside [-1, 1] are clipped;
+    NaN/inf, a wrong shape or an unknown agent raise :class:`acodwa_env.errors.ActionError`
+    and leave the state unchanged. Actions for robots that already finished are ignored.
+
+    ## Observation space
+    ``Dict(lidar, goal, velocity, pose)`` (see :mod:`acodwa_env.env.observations`), or one flat
+    normalised ``Box`` with ``observation="flat"``. :meth:`state` gives a global vector for
+    centralised critics.
+
+    ## Rewards
+    A weighted sum of named terms, each reported in ``infos[agent]["reward_terms"]``:
+
+    ==================  ======  ===============================================
+    term                weight  per step
+    ==================  ======  ===============================================
+    progress            1.0     shortest-path metres gained towards the goal
+    goal                10.0    on reaching a goal
+    collision_robot     -5.0    per new robot-robot event
+    collision_static    -2.0    per new robot-shelf/wall event
+    collision_obstacle  -5.0    per new robot-worker/cart event
+    time                -0.01   every step
+    ==================  ======  ===============================================
+
+    ## Starting state
+    Starts and goals are explicit (``tasks.starts``/``tasks.goals``), rows of a MovingAI
+    ``.scen`` file, or distinct random free cells with goals at least ``tasks.min_distance``
+    away and reachable. Random headings. All randomness comes from ``reset(seed)`` through
+    independent streams (tasks, obstacles, sensor noise), so enabling noise does not move
+    the spawn points.
+
+    ## Episode end
+    Per robot: terminated on arrival (``|p - goal| <= tasks.goal_tolerance``) in single mode,
+    truncated after ``max_cycles`` control steps (0.1 s each by default).
+
+    ## Arguments
+    ``WarehouseEnv(config=None, render_mode=None, **overrides)``: ``config`` is an
+    :class:`acodwa_env.config.EnvConfig`, a dict or a YAML path; keyword overrides are config
+    fields (``n_robots=8``, ``max_cycles=300``, ``robot={"v_max": 1.5}``); ``overrides=[...]``
+    takes dotted strings (``"lidar.n_rays=64"``).
+
+    ## Version history
+    * v0: first release.
+    """
+
+    metadata = {  # noqa: RUF012 -- PettingZoo reads a class attribute
+        "name": "warehouse_v0",
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": 10,
+        "is_parallelizable": True,
+    }
+
+    def __init__(
+        self,
+        config: EnvConfig | Mapping[str, Any] | str | None = None,
+        render_mode: str | None = None,
+        overrides: list[str] | None = None,
+        **kwargs: Any,
+    ) -> None:
+        cfg = load_config(config, overrides)
+        if kwargs:
+            cfg = load_config(cfg, kwargs)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode={render_mode!r} is not supported; use one of "
+                f"{self.metadata['render_modes']} or None"
+            )
+        self.config = cfg
+        self.render_mode = render_mode
+        self.layout: Layout = load_layout(cfg.layout, resolution=cfg.cell_size)
+        self.max_cycles = cfg.max_cycles
+        self.possible_agents = [f"robot_{i}" for i in range(cfg.n_robots)]
+        self.agent_name_mapping = {a: i for i, a in enumerate(self.possible_agents)}
+        self.agents: list[str] = []
+        self._obs = ObservationBuilder(cfg, self.layout.grid)
+        self._action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.observation_spaces = dict.fromkeys(self.possible_agents, self._obs.space)
+        self.action_spaces = dict.fromkeys(self.possible_agents, self._action_space)
+        n_obs = cfg.obstacles.n_workers + cfg.obstacles.n_carts
+        self._state_space = spaces.Box(-np.inf, np.inf, (cfg.n_robots * 9 + n_obs * 4,), np.float32)
+        self._goal_distance = GoalDistance(self.layout.grid)
+        self._field = self.layout.grid.distance_field(0.05)
+        self._reach_cache: dict[str, Any] = {}
+        self._renderer: Renderer | None = None
+        self._window: Any = None
+        self._overlays: dict[int, Overlay] = {}
+        self._root: np.random.SeedSequence | None = None
+        self.world: World | None = None
+        self.num_cycles = 0
+
+    # ------------------------------------------------------------------ spaces
+    def observation_space(self, agent: str) -> spaces.Space:
+        """The (shared) observation space of ``agent``."""
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        """The (shared) action space of ``agent``."""
+        return self.action_spaces[agent]
+
+    @property
+    def state_space(self) -> spaces.Box:
+        """Space of :meth:`state`."""
+        return self._state_space
+
+    # ------------------------------------------------------------------ reset
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+        """Starts a new episode.
+
+        Args:
+            seed: seeds the episode's random streams; later resets without a seed continue the
+                sequence deterministically.
+            options: unused; accepted for API compatibility.
+
+        Returns:
+            Observations and infos (``infos[agent]["context"]`` holds the EpisodeContext).
+        """
+        if seed is not None or self._root is None:
+            self._root = np.random.SeedSequence(seed)
+        episode = self._root.spawn(1)[0]
+        task_ss, obstacle_ss, noise_ss = episode.spawn(3)
+        self._task_rng = np.random.default_rng(task_ss)
+        self._noise_rng = np.random.default_rng(noise_ss)
+        cfg = self.config
+        sampler = TaskSampler(self.layout, cfg, self._task_rng, self._reach_cache)
+        starts, goals, start_cells = sampler.starts_and_goals()
+        ob = cfg.obstacles
+        cells = sampler.obstacle_cells(ob.n_workers + ob.n_carts, start_cells)
+        self._sampler = sampler
+        self.world = World(
+            self.layout, cfg, starts, cells, np.random.default_rng(obstacle_ss), self._field
+        )
+        n = cfg.n_robots
+        self.agents = list(self.possible_agents)
+        self.num_cycles = 0
+        self._goals = goals.astype(np.float64)
+        self._alive = np.ones(n, dtype=bool)
+        self._present = np.ones(n, dtype=bool)
+        self._tasks_done = np.zeros(n, dtype=np.int64)
+        self._overlays = {}
+        self._starts = starts
+        poses = self.world.poses()
+        self._dist = self._goal_distance.distance(poses[:, :2], self._goals)
+        self._contexts = {
+            a: EpisodeContext(
+                agent=a,
+                layout=self.layout,
+                start=(float(starts[i, 0]), float(starts[i, 1]), float(starts[i, 2])),
+                goal=(float(goals[i, 0]), float(goals[i, 1])),
+                robot=cfg.robot,
+                lidar=cfg.lidar,
+                ray_angles=self.world.angles.copy(),
+                dt=cfg.physics.dt,
+                goal_tolerance=cfg.tasks.goal_tolerance,
+            )
+            for i, a in enumerate(self.possible_agents)
+        }
+        obs, infos = self._observe(poses, np.zeros(n, bool), None, None)
+        for a in self.agents:
+            infos[a]["context"] = self._contexts[a]
+        return obs, infos
+
+    def episode_context(self, agent: str) -> EpisodeContext:
+        """What ``agent`` knows at the start of the episode (floor plan, start, goal, specs)."""
+        if self.world is None:
+            raise RuntimeError("call reset() before episode_context()")
+        return self._contexts[agent]
+
+    # ------------------------------------------------------------------ step
+    def _decode(self, actions: Mapping[str, Any]) -> NDArray[np.float64]:
+        """Validates every action first, then decodes them all (state untouched on error)."""
+        if not isinstance(actions, Mapping):
+            raise ActionError(
+                f"actions must be a dict agent -> array, got {type(actions).__name__}"
+            )
+        mapping = self.agent_name_mapping
+        for name in actions:
+            if name not in mapping:
+                raise ActionError(
+                    f"action for unknown agent {name!r}; agents are {self.possible_agents}"
+                )
+        rows = []
+        for name in self.agents:
+            if name not in actions:
+                missing = [a for a in self.agents if a not in actions]
+                raise ActionError(f"no action for live agents {missing}; give one per agent")
+            raw = actions[name]
+            try:
+                a = np.asarray(raw, dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise ActionError(
+                    f"action of {name} is not numeric ({raw!r}); give a float array of shape (2,)"
+                ) from exc
+            if a.shape != (2,):
+                raise ActionError(
+                    f"action of {name} has shape {a.shape}, expected (2,) = (linear, angular) "
+                    "in [-1, 1]"
+                )
+            rows.append(a)
+        targets = np.zeros((self.config.n_robots, 2))
+        if not rows:
+            return targets
+        acts = np.stack(rows)
+        if not np.isfinite(acts).all():
+            bad = [n for n, r in zip(self.agents, rows, strict=True) if not np.isfinite(r).all()]
+            raise ActionError(
+                f"actions of {bad} are not finite; NaN/inf are never clipped, send finite values"
+            )
+        idx = [mapping[a] for a in self.agents]
+        targets[idx] = decode_actions(acts, self.config.robot.limits)
+        return targets
+
+    def step(self, actions: Mapping[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        """Advances all robots by one control period.
+
+        Args:
+            actions: one action per live agent.
+
+        Returns:
+            observations, rewards, terminations, truncations, infos of the agents that were
+            live before the step.
+        """
+        if self.world is None:
+            raise RuntimeError("call reset() before step()")
+        targets = self._decode(actions)
+        world = self.world
+        world.step(targets, self._alive)
+        self.num_cycles += 1
+        poses = world.poses()
+        cfg = self.config
+        d_goal = np.hypot(poses[:, 0] - self._goals[:, 0], poses[:, 1] - self._goals[:, 1])
+        reached = self._alive & (d_goal <= cfg.tasks.goal_tolerance)
+        dist_now = self._goal_distance.distance(poses[:, :2], self._goals)
+        progress = self._dist - dist_now
+        handling = cfg.tasks.mode == "handling"
+        if handling and reached.any():
+            for i in np.flatnonzero(reached):
+                self._tasks_done[i] += 1
+                here = self.layout.grid.world_to_cell(poses[i, 0], poses[i, 1])
+                self._goals[i] = self._sampler.next_handling_goal(int(self._tasks_done[i]), here)
+            dist_now = self._goal_distance.distance(poses[:, :2], self._goals)
+        elif reached.any():
+            self._tasks_done[reached] += 1
+        self._dist = dist_now
+        events = world.contacts.new_events
+        obs, infos = self._observe(poses, reached, progress, events)
+        rewards: dict[str, float] = {}
+        terminations: dict[str, bool] = {}
+        truncations: dict[str, bool] = {}
+        truncate = self.num_cycles >= self.max_cycles
+        for a in self.agents:
+            i = self.agent_name_mapping[a]
+            rewards[a] = float(sum(infos[a]["reward_terms"].values()))
+            hit = bool(events[i].any()) and cfg.terminate_on_collision
+            terminations[a] = bool((reached[i] and not handling) or hit)
+            truncations[a] = bool(truncate and not terminations[a])
+        for a in list(self.agents):
+            if terminations[a] or truncations[a]:
+                i = self.agent_name_mapping[a]
+                self._alive[i] = False
+                if cfg.finished_robots == "remove":
+                    world.remove_robot(i)
+                    self._present[i] = False
+        self.agents = [a for a in self.agents if not (terminations[a] or truncations[a])]
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terminations, truncations, infos
+
+    def _observe(
+        self,
+        poses: NDArray[np.float64],
+        reached: NDArray[np.bool_],
+        progress: NDArray[np.float64] | None,
+        events: NDArray[np.int64] | None,
+    ) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+        world = self.world
+        assert world is not None
+        live = np.array([self.agent_name_mapping[a] for a in self.agents], dtype=np.int64)
+        active = np.zeros(self.config.n_robots, dtype=bool)
+        active[live] = True
+        bodies = world.bodies(poses)
+        scans = world.scan(poses, bodies, active)
+        lid = self.config.lidar
+        if lid.noise_std > 0:
+            noise = self._noise_rng.normal(0.0, lid.noise_std, size=scans.shape)
+            scans = np.clip(scans + noise, 0.0, lid.range)
+        vel = world.velocities(poses)
+        clearance = world.clearance(poses, bodies, active)
+        touching = world.contacts.touching > 0
+        weights = self.config.rewards
+        zero_ev = np.zeros(3, dtype=np.int64)
+        built = self._obs.build(scans, poses, vel, self._goals, live)
+        obs: dict[str, Any] = dict(zip(self.agents, built, strict=True))
+        infos: dict[str, dict[str, Any]] = {}
+        time_now = world.time
+        for a in self.agents:
+            i = self.agent_name_mapping[a]
+            ev = zero_ev if events is None else events[i]
+            terms = reward_terms(
+                weights, 0.0 if progress is None else float(progress[i]), bool(reached[i]), ev
+            )
+            infos[a] = {
+                "pose": poses[i].copy(),
+                "velocity": vel[i].copy(),
+                "goal": self._goals[i].copy(),
+                "reached_goal": bool(reached[i]),
+                "tasks_completed": int(self._tasks_done[i]),
+                "collisions": {k: int(ev[j]) for j, k in enumerate(KINDS)},
+                "in_contact": {k: bool(touching[i, j]) for j, k in enumerate(KINDS)},
+                "min_clearance": float(clearance[i]),
+                "reward_terms": terms,
+                "time": time_now,
+            }
+        return obs, infos
+
+    # ------------------------------------------------------------------ extras
+    def state(self) -> NDArray[np.float32]:
+        """Global state for centralised critics.
+
+        Per robot (9 values): x, y normalised to [-1, 1], cos, sin, v / v_max, w / w_max, goal x,
+        goal y normalised, and 1 if the robot is still driving; then per moving obstacle x, y,
+        vx, vy (normalised by the site size and obstacle speed).
+        """
+        if self.world is None:
+            raise RuntimeError("call reset() before state()")
+        x0, y0, x1, y1 = self.layout.grid.extent
+        sx, sy = (x1 - x0) / 2, (y1 - y0) / 2
+        poses = self.world.poses()
+        vel = self.world.velocities(poses)
+        r = self.config.robot
+        rob = np.column_stack(
+            [
+                (poses[:, 0] - x0) / sx - 1, (poses[:, 1] - y0) / sy - 1,
+                np.cos(poses[:, 2]), np.sin(poses[:, 2]),
+                vel[:, 0] / r.v_max, vel[:, 1] / r.w_max,
+                (self._goals[:, 0] - x0) / sx - 1, (self._goals[:, 1] - y0) / sy - 1,
+                self._alive.astype(np.float64),
+            ]
+        )  # fmt: skip
+        parts = [rob.ravel()]
+        for o in self.world.obstacles:
+            px, py = o.body.position
+            vx, vy = o.body.velocity
+            s = max(o.speed, 1e-6)
+            parts.append(np.array([(px - x0) / sx - 1, (py - y0) / sy - 1, vx / s, vy / s]))
+        return np.concatenate(parts).astype(np.float32)
+
+    def set_overlay(
+        self,
+        agent: str,
+        polylines: list[tuple[NDArray[np.float64], tuple[int, int, int]]] | None = None,
+        markers: list[tuple[float, float, float, tuple[int, int, int]]] | None = None,
+    ) -> None:
+        """Asks the renderer to draw a planner's paths and markers for ``agent``."""
+        if agent not in self.agent_name_mapping:
+            raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
+        self._overlays[self.agent_name_mapping[agent]] = Overlay(
+            list(polylines or []), list(markers or [])
+        )
+
+    def render(self) -> NDArray[np.uint8] | None:
+        """Renders the current frame (``rgb_array``) or shows it in a window (``human``)."""
+        if self.render_mode is None:
+            return None
+        if self.world is None:
+            raise RuntimeError("call reset() before render()")
+        if self._renderer is None:
+            self._renderer = Renderer(
+                self.layout.grid, self.layout.stations, self.config.render_size
+            )
+        poses = self.world.poses()
+        bodies = self.world.bodies(poses)
+        obstacles = bodies[bodies[:, 6] < 0] if len(bodies) else bodies
+        rays = None
+        if self.config.render_lidar:
+            active = self._alive.copy()
+            scans = self.world.scan(poses, bodies, active)
+            org, end = [], []
+            for i in np.flatnonzero(active):
+                ang = poses[i, 2] + self.world.angles
+                org.append(np.repeat(poses[i : i + 1, :2], len(ang), axis=0))
+                end.append(
+                    poses[i, :2] + scans[i][:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
+                )
+            if org:
+                rays = (np.concatenate(org), np.concatenate(end))
+        r = self.config.robot
+        frame = self._renderer.frame(
+            poses, self._present, self._goals, (r.length / 2, r.width / 2), obstacles,
+            self._overlays, rays,
+        )  # fmt: skip
+        if self.render_mode == "rgb_array":
+            return frame
+        self._show(frame)
+        return None
+
+    def _show(self, frame: NDArray[np.uint8]) -> None:
+        import pygame  # lazy: only the human mode needs a window
+
+        if self._window is None:
+            pygame.init()
+            self._window = pygame.display.set_mode((frame.shape[1], frame.shape[0]))
+            pygame.display.set_caption("acodwa_env warehouse")
+        surf = pygame.surfarray.make_surface(np.transpose(frame, (1, 0, 2)))
+        self._window.blit(surf, (0, 0))
+        pygame.event.pump()
+        pygame.display.flip()
+
+    def close(self) -> None:
+        """Closes the window, if any."""
+        if self._window is not None:
+            import pygame
+
+            pygame.display.quit()
+            self._window = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_window"] = None
+        state["_renderer"] = None
+        return state
+
+
+__all__ = ["TERMS", "WarehouseEnv"]

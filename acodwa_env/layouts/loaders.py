@@ -1,0 +1,330 @@
+"""Layout loaders: packaged names, ASCII maps, MovingAI ``.map``/``.scen`` and Nav2 maps.
+
+ASCII maps (one character a cell, first line = top row):
+
+======  ======================================================
+``.``   free floor (``G`` and ``P`` are free too)
+``#``   shelf or wall (``@``, ``T``, ``O`` are accepted as well)
+``S``   free cell that is a drop-off station (handling mode)
+======  ======================================================
+
+MovingAI maps follow Sturtevant (2012): four header lines (``type octile``, ``height H``,
+``width W``, ``map``), then H rows of W characters, (0, 0) the upper-left cell. Nav2
+``map_server`` maps are a YAML file (``image``, ``resolution``, ``origin``, ``negate``,
+``occupied_thresh``, ``free_thresh``) next to a PGM or PNG image; unknown cells count as
+occupied.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+
+from acodwa_env.errors import LayoutError
+from acodwa_env.grid import Cell, OccupancyGrid
+
+BLOCKED_CHARS = frozenset("#@TO")
+FREE_CHARS = frozenset(".GPS")
+STATION_CHAR = "S"
+
+
+@dataclass(frozen=True, eq=False)
+class Layout:
+    """A warehouse floor plan.
+
+    Attributes:
+        name: layout name (packaged name or file stem).
+        grid: the static occupancy grid.
+        stations: drop-off station cells, (n, 2) int array of (ix, iy); may be empty.
+    """
+
+    name: str
+    grid: OccupancyGrid
+    stations: NDArray[np.int64]
+
+    def pickup_cells(self) -> NDArray[np.int64]:
+        """Free cells that face a shelf (4-adjacent to an occupied cell): pick-up points."""
+        occ = self.grid.occupied
+        pad = np.pad(occ, 1, constant_values=False)
+        near = pad[:-2, 1:-1] | pad[2:, 1:-1] | pad[1:-1, :-2] | pad[1:-1, 2:]
+        iy, ix = np.nonzero(near & ~occ)
+        return np.stack([ix, iy], axis=1)
+
+
+@dataclass(frozen=True)
+class ScenarioTask:
+    """One row of a MovingAI ``.scen`` file, in this package's cell convention.
+
+    Attributes:
+        start: start cell (ix, iy), iy counted from the bottom.
+        goal: goal cell (ix, iy).
+        optimal_length: the file's octile shortest-path length, in cells.
+    """
+
+    start: Cell
+    goal: Cell
+    optimal_length: float
+
+
+def packaged_layouts() -> list[str]:
+    """Names of the layouts that ship with the package."""
+    root = resources.files("acodwa_env.layouts")
+    return sorted(p.name[:-4] for p in root.iterdir() if p.name.endswith(".txt"))
+
+
+def parse_ascii(text: str, *, name: str = "ascii", resolution: float = 1.0) -> Layout:
+    """Parses an ASCII map (first line = top row) into a :class:`Layout`.
+
+    Args:
+        text: the map, one character a cell.
+        name: name given to the layout.
+        resolution: cell size in metres.
+
+    Returns:
+        The layout.
+
+    Raises:
+        LayoutError: on an empty map, ragged rows or unknown characters.
+    """
+    rows = [line.rstrip("\r") for line in text.strip("\n").split("\n")]
+    rows = [r for r in rows if r.strip() != ""]
+    if not rows:
+        raise LayoutError(f"layout {name!r} is empty; give at least one row of cells")
+    width = len(rows[0])
+    occ = np.zeros((len(rows), width), dtype=bool)
+    stations: list[Cell] = []
+    h = len(rows)
+    for r, line in enumerate(rows):
+        if len(line) != width:
+            raise LayoutError(
+                f"layout {name!r} is not rectangular: row {r + 1} has {len(line)} cells, "
+                f"row 1 has {width}; pad every row to the same width"
+            )
+        for c, ch in enumerate(line):
+            if ch in BLOCKED_CHARS:
+                occ[r, c] = True
+            elif ch == STATION_CHAR:
+                stations.append((c, h - 1 - r))
+            elif ch not in FREE_CHARS:
+                raise LayoutError(
+                    f"layout {name!r} row {r + 1} column {c + 1}: unknown cell {ch!r}; use one of "
+                    f"{''.join(sorted(FREE_CHARS | BLOCKED_CHARS))}"
+                )
+    grid = OccupancyGrid(occ[::-1].copy(), resolution=resolution)
+    if not (~grid.occupied).any():
+        raise LayoutError(f"layout {name!r} has no free cell")
+    return Layout(name, grid, np.array(stations, dtype=np.int64).reshape(-1, 2))
+
+
+def read_movingai_map(path: str | Path, *, resolution: float = 1.0) -> Layout:
+    """Reads a MovingAI ``.map`` file.
+
+    Args:
+        path: the file.
+        resolution: metres per cell.
+
+    Returns:
+        The layout (stations empty).
+
+    Raises:
+        LayoutError: on a damaged header or body.
+    """
+    path = Path(path)
+    lines = path.read_text().splitlines()
+    if len(lines) < 4:
+        raise LayoutError(f"{path}: a MovingAI map needs 4 header lines, found {len(lines)}")
+    header: dict[str, str] = {}
+    for i, line in enumerate(lines[:4]):
+        parts = line.split()
+        if i == 3:
+            if parts != ["map"]:
+                raise LayoutError(f"{path} line 4: expected 'map', got {line!r}")
+            continue
+        if len(parts) != 2:
+            raise LayoutError(f"{path} line {i + 1}: expected 'key value', got {line!r}")
+        header[parts[0]] = parts[1]
+    for key in ("type", "height", "width"):
+        if key not in header:
+            raise LayoutError(f"{path}: header lacks {key!r}; found {sorted(header)}")
+    if header["type"] != "octile":
+        raise LayoutError(f"{path}: map type {header['type']!r} unsupported; only 'octile'")
+    try:
+        h, w = int(header["height"]), int(header["width"])
+    except ValueError as exc:
+        raise LayoutError(f"{path}: height/width must be integers, got {header}") from exc
+    body = lines[4:]
+    if len(body) < h:
+        raise LayoutError(f"{path}: header says height {h} but only {len(body)} rows follow")
+    body = body[:h]
+    for r, row in enumerate(body):
+        if len(row) != w:
+            raise LayoutError(f"{path} map row {r + 1}: {len(row)} cells, header says width {w}")
+    text = "\n".join(row.replace("W", "#").replace("S", "#") for row in body)
+    return parse_ascii(text, name=path.stem, resolution=resolution)
+
+
+def load_movingai_scen(path: str | Path, layout: Layout | None = None) -> list[ScenarioTask]:
+    """Reads a MovingAI ``.scen`` file into tasks in this package's cell convention.
+
+    Args:
+        path: the scenario file.
+        layout: if given, each row's map size is checked against it.
+
+    Returns:
+        The tasks in file order (the usual MAPF use takes the first N as N agents).
+
+    Raises:
+        LayoutError: on a damaged row or a size mismatch with ``layout``.
+    """
+    path = Path(path)
+    lines = path.read_text().splitlines()
+    if not lines or not lines[0].startswith("version"):
+        raise LayoutError(f"{path}: a .scen file starts with 'version 1'")
+    tasks: list[ScenarioTask] = []
+    for n, line in enumerate(lines[1:], start=2):
+        if not line.strip():
+            continue
+        f = line.split("\t")
+        if len(f) != 9:
+            raise LayoutError(f"{path} line {n}: expected 9 tab-separated fields, got {len(f)}")
+        try:
+            w, h = int(f[2]), int(f[3])
+            sx, sy, gx, gy = (int(v) for v in f[4:8])
+            opt = float(f[8])
+        except ValueError as exc:
+            raise LayoutError(f"{path} line {n}: non-numeric field in {line!r}") from exc
+        if layout is not None and (w, h) != (layout.grid.width, layout.grid.height):
+            raise LayoutError(
+                f"{path} line {n}: scenario is for a {w}x{h} map, layout {layout.name!r} is "
+                f"{layout.grid.width}x{layout.grid.height}"
+            )
+        tasks.append(ScenarioTask((sx, h - 1 - sy), (gx, h - 1 - gy), opt))
+    return tasks
+
+
+def _read_pgm(path: Path) -> NDArray[np.uint8]:
+    data = path.read_bytes()
+    tokens: list[bytes] = []
+    pos = 0
+    while len(tokens) < 4:
+        while pos < len(data) and data[pos : pos + 1].isspace():
+            pos += 1
+        if data[pos : pos + 1] == b"#":
+            while pos < len(data) and data[pos : pos + 1] not in (b"\n", b"\r"):
+                pos += 1
+            continue
+        start = pos
+        while pos < len(data) and not data[pos : pos + 1].isspace():
+            pos += 1
+        if start == pos:
+            raise LayoutError(f"{path}: truncated PGM header")
+        tokens.append(data[start:pos])
+    magic = tokens[0]
+    try:
+        w, h, maxval = int(tokens[1]), int(tokens[2]), int(tokens[3])
+    except ValueError as exc:
+        raise LayoutError(f"{path}: damaged PGM header {tokens}") from exc
+    if magic == b"P5":
+        pixels = np.frombuffer(data[pos + 1 : pos + 1 + w * h], dtype=np.uint8)
+    elif magic == b"P2":
+        pixels = np.array(data[pos:].split(), dtype=np.int64)[: w * h]
+    else:
+        raise LayoutError(f"{path}: not a PGM file (magic {magic!r}); use P5 or P2")
+    if pixels.size != w * h:
+        raise LayoutError(f"{path}: PGM body has {pixels.size} pixels, header says {w}x{h}")
+    scaled = pixels.astype(np.float64) * (255.0 / max(maxval, 1))
+    return scaled.reshape(h, w).astype(np.uint8)
+
+
+def read_nav2_map(path: str | Path) -> Layout:
+    """Reads a ROS/Nav2 ``map_server`` map (YAML plus PGM/PNG image).
+
+    Args:
+        path: the YAML file.
+
+    Returns:
+        The layout; unknown cells are occupied, the yaw of ``origin`` must be 0.
+
+    Raises:
+        LayoutError: on a missing key, a missing image or invalid thresholds.
+    """
+    path = Path(path)
+    try:
+        meta = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise LayoutError(f"{path}: not valid YAML ({exc})") from exc
+    if not isinstance(meta, dict):
+        raise LayoutError(f"{path}: expected a mapping with image, resolution, origin")
+    for key in ("image", "resolution", "origin"):
+        if key not in meta:
+            raise LayoutError(f"{path}: Nav2 map YAML lacks {key!r}")
+    img_path = (path.parent / str(meta["image"])).resolve()
+    if not img_path.exists():
+        raise LayoutError(f"{path}: image {img_path} not found")
+    if img_path.suffix.lower() == ".pgm":
+        img = _read_pgm(img_path)
+    else:
+        import imageio.v3 as iio
+
+        img = np.asarray(iio.imread(img_path))
+        if img.ndim == 3:
+            img = img[..., :3].mean(axis=2)
+    res = float(meta["resolution"])
+    origin = meta["origin"]
+    if not (isinstance(origin, list) and len(origin) == 3):
+        raise LayoutError(f"{path}: origin must be [x, y, yaw], got {origin!r}")
+    if abs(float(origin[2])) > 1e-9:
+        raise LayoutError(f"{path}: rotated maps (yaw {origin[2]}) are not supported; use yaw 0")
+    occ_t = float(meta.get("occupied_thresh", 0.65))
+    free_t = float(meta.get("free_thresh", 0.25))
+    if not (0.0 <= free_t < occ_t <= 1.0):
+        raise LayoutError(f"{path}: need 0 <= free_thresh < occupied_thresh <= 1")
+    p = img.astype(np.float64) / 255.0
+    if not int(meta.get("negate", 0)):
+        p = 1.0 - p
+    free = p < free_t
+    grid = OccupancyGrid(
+        (~free)[::-1].copy(), resolution=res, origin=(float(origin[0]), float(origin[1]))
+    )
+    if not (~grid.occupied).any():
+        raise LayoutError(f"{path}: the map has no free cell")
+    return Layout(path.stem, grid, np.zeros((0, 2), dtype=np.int64))
+
+
+def load_layout(spec: str, *, resolution: float = 1.0) -> Layout:
+    """Loads a layout by packaged name or file path.
+
+    Args:
+        spec: a packaged name (see :func:`packaged_layouts`), or a path to an ASCII ``.txt``, a
+            MovingAI ``.map`` or a Nav2 ``.yaml`` map.
+        resolution: cell size in metres for ASCII and MovingAI maps.
+
+    Returns:
+        The layout.
+
+    Raises:
+        LayoutError: if the name is unknown or the file is invalid.
+    """
+    if not (resolution > 0 and math.isfinite(resolution)):
+        raise LayoutError(f"resolution must be positive, got {resolution!r}")
+    names = packaged_layouts()
+    if spec in names:
+        text = resources.files("acodwa_env.layouts").joinpath(f"{spec}.txt").read_text()
+        return parse_ascii(text, name=spec, resolution=resolution)
+    path = Path(spec).expanduser()
+    if not path.exists():
+        raise LayoutError(
+            f"layout {spec!r} is neither a packaged layout {names} nor an existing file"
+        )
+    suffix = path.suffix.lower()
+    if suffix == ".map":
+        return read_movingai_map(path, resolution=resolution)
+    if suffix in (".yaml", ".yml"):
+        return read_nav2_map(path)
+    return parse_ascii(path.read_text(), name=path.stem, resolution=resolution)

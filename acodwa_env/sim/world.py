@@ -1,0 +1,182 @@
+"""The pymunk warehouse world: one space with shelves, walls, robots and moving obstacles.
+
+A control step applies each robot's (v, w) target through the acceleration window, then runs
+``substeps`` physics steps, pointing every control body along its robot's heading before each.
+A new :class:`World` (and a new ``pymunk.Space``) is built at every reset, because a space keeps
+order-dependent solver state.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pymunk
+from numpy.typing import NDArray
+
+from acodwa_env.config import EnvConfig
+from acodwa_env.grid import Cell, DistanceField
+from acodwa_env.layouts import Layout
+from acodwa_env.sim.contacts import ContactTracker
+from acodwa_env.sim.layout import shelf_boxes, wall_boxes
+from acodwa_env.sim.lidar import footprint_clearance, raycast
+from acodwa_env.sim.obstacles import MovingObstacle
+from acodwa_env.sim.robot import SHELF, WALL, DiffDriveRobot
+
+
+def ray_angles(n_rays: int, fov: float) -> NDArray[np.float64]:
+    """Lidar ray angles in the robot frame, centred on the heading.
+
+    A full circle (fov = 2π) spaces ``n_rays`` rays evenly starting at -π; a partial fov spans
+    [-fov/2, fov/2] with both ends included.
+    """
+    if fov >= 2 * np.pi - 1e-9:
+        return -np.pi + 2 * np.pi * np.arange(n_rays) / n_rays
+    if n_rays == 1:
+        return np.zeros(1)
+    return np.linspace(-fov / 2, fov / 2, n_rays)
+
+
+class World:
+    """The simulated warehouse.
+
+    Args:
+        layout: the floor plan.
+        config: the environment configuration.
+        starts: (n_robots, 3) start poses.
+        obstacle_cells: start cells of the moving obstacles (workers first, then carts).
+        rng: stream for the obstacles' routes.
+        field: the layout's static distance field (built if not given; the env caches it).
+    """
+
+    def __init__(
+        self,
+        layout: Layout,
+        config: EnvConfig,
+        starts: NDArray[np.float64],
+        obstacle_cells: list[Cell],
+        rng: np.random.Generator,
+        field: DistanceField | None = None,
+    ) -> None:
+        self.layout = layout
+        self.config = config
+        grid = layout.grid
+        phys = config.physics
+        self.dt = phys.dt
+        self.sub_dt = phys.dt / phys.substeps
+        self.substeps = phys.substeps
+        self.time = 0.0
+        space = pymunk.Space()
+        space.iterations = 20
+        space.collision_slop = phys.collision_slop
+        space.damping = 1.0
+        self.space = space
+        static = space.static_body
+        for boxes, ctype in ((shelf_boxes(grid), SHELF), (wall_boxes(grid), WALL)):
+            for x0, y0, x1, y1 in boxes:
+                poly = pymunk.Poly(static, [(x0, y0), (x1, y0), (x1, y1), (x0, y1)], radius=0.0)
+                poly.collision_type = ctype
+                poly.friction = 0.5
+                space.add(poly)
+        self.robots = [
+            DiffDriveRobot(space, i, (float(p[0]), float(p[1]), float(p[2])), config.robot)
+            for i, p in enumerate(starts)
+        ]
+        self.n_robots = len(self.robots)
+        self.contacts = ContactTracker(self.n_robots, phys.debounce)
+        self.contacts.robot_of_shape = {r.shape: r.index for r in self.robots}
+        self.contacts.install(space)
+        ob = config.obstacles
+        self.obstacles: list[MovingObstacle] = []
+        for k, cell in enumerate(obstacle_cells):
+            sub = np.random.default_rng(rng.integers(2**63))
+            if k < ob.n_workers:
+                kind, size, speed = "worker", (ob.worker_radius, ob.worker_radius), ob.worker_speed
+            else:
+                kind, size, speed = "cart", (ob.cart_length / 2, ob.cart_width / 2), ob.cart_speed
+            self.obstacles.append(
+                MovingObstacle(space, grid, cell, kind, size, speed, ob.route, sub)
+            )
+        self.angles = ray_angles(config.lidar.n_rays, config.lidar.fov)
+        self.field = field if field is not None else grid.distance_field(0.05)
+        self._occ = np.ascontiguousarray(grid.occupied)
+        self.robot_radius = config.robot.radius
+
+    # ------------------------------------------------------------------ state
+    def poses(self) -> NDArray[np.float64]:
+        """(n, 3) poses (x, y, theta) of all robots (theta unwrapped)."""
+        out = np.empty((self.n_robots, 3))
+        for i, r in enumerate(self.robots):
+            p = r.body.position
+            out[i, 0] = p.x
+            out[i, 1] = p.y
+            out[i, 2] = r.body.angle
+        return out
+
+    def velocities(self, poses: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        """(n, 2) measured (v, w) of the robots (see :meth:`DiffDriveRobot.odometry`)."""
+        return np.array([r.odometry() for r in self.robots], dtype=np.float64).reshape(-1, 2)
+
+    def bodies(self, poses: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Rows (x, y, theta, half_length, half_width, kind, owner) of robots and obstacles."""
+        spec = self.config.robot
+        rows = [
+            (poses[i, 0], poses[i, 1], poses[i, 2], spec.length / 2, spec.width / 2, 0.0, i)
+            for i, r in enumerate(self.robots)
+            if r.in_space
+        ]
+        rows.extend(o.row() for o in self.obstacles)
+        if not rows:
+            return np.zeros((0, 7))
+        return np.asarray(rows, dtype=np.float64)
+
+    def scan(
+        self, poses: NDArray[np.float64], bodies: NDArray[np.float64], active: NDArray[np.bool_]
+    ) -> NDArray[np.float64]:
+        """Noise-free lidar ranges (n, n_rays) for the active robots."""
+        g = self.layout.grid
+        return raycast(
+            poses, active, self.angles, float(self.config.lidar.range), self._occ,
+            float(g.resolution), g.origin[0], g.origin[1], bodies,
+        )  # fmt: skip
+
+    def clearance(
+        self, poses: NDArray[np.float64], bodies: NDArray[np.float64], active: NDArray[np.bool_]
+    ) -> NDArray[np.float64]:
+        """Footprint clearance (n,) of the active robots to everything else, metres."""
+        spec = self.config.robot
+        f = self.field
+        return footprint_clearance(
+            poses, active, spec.length / 2, spec.width / 2, f.values, f.resolution,
+            f.origin[0], f.origin[1], bodies,
+        )  # fmt: skip
+
+    # ------------------------------------------------------------------ control
+    def step(self, targets: NDArray[np.float64], moving: NDArray[np.bool_]) -> None:
+        """Advances one control period.
+
+        Args:
+            targets: (n, 2) requested (v, w) per robot; rows of non-moving robots are ignored.
+            moving: (n,) robots that drive; the others brake to a stop (parked).
+        """
+        poses = self.poses()
+        vel = self.velocities(poses)
+        cmd = self.config.robot.limits.clamp_commands(vel, targets, self.dt)
+        cmd[~moving] = 0.0
+        for i, r in enumerate(self.robots):
+            r.v_cmd = float(cmd[i, 0])
+            r.w_cmd = float(cmd[i, 1])
+        if self.obstacles:
+            xy = poses[:, :2][[r.in_space for r in self.robots]]
+            for o in self.obstacles:
+                o.update(xy, self.robot_radius)
+        self.contacts.clear_step()
+        for r in self.robots:
+            if r.in_space:
+                r.drive(self.dt)
+        for _ in range(self.substeps):
+            self.space.step(self.sub_dt)
+            self.time += self.sub_dt
+            self.contacts.time = self.time
+
+    def remove_robot(self, index: int) -> None:
+        """Takes a robot out of the world (``finished_robots="remove"``)."""
+        self.robots[index].remove(self.space)
