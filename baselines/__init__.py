@@ -1,0 +1,1 @@
+"""Scripted planners compared in the benchmark and the baseline evaluation script."""

@@ -1,0 +1,45 @@
+"""A* against the MovingAI warehouse scenarios (Sturtevant 2012): optimal_length to 1e-6."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from acodwa_env.grid import OccupancyGrid
+from acodwa_env.layouts import load_layout, load_movingai_scen, read_movingai_map
+from baselines.global_planners import AStarPlanner
+from baselines.global_planners.postprocess import path_length, validate_grid_path
+
+MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps" / "movingai"
+CASES = [
+    ("warehouse-10-20-10-2-1", "warehouse-10-20-10-2-1-random-1"),
+    ("warehouse-10-20-10-2-2", "warehouse-10-20-10-2-2-even-1"),
+]
+
+
+@pytest.mark.skipif(not MAPS.exists(), reason="shared MovingAI maps not available")
+@pytest.mark.parametrize(("map_name", "scen_name"), CASES)
+def test_astar_reproduces_scen_optimal_length(map_name: str, scen_name: str) -> None:
+    layout = read_movingai_map(MAPS / f"{map_name}.map", resolution=1.0)
+    tasks = load_movingai_scen(MAPS / f"{scen_name}.scen", layout)[:60]
+    assert len(tasks) >= 50
+    planner = AStarPlanner()
+    for task in tasks:
+        result = planner.plan(layout.grid, task.start, task.goal)
+        assert abs(result.length - task.optimal_length) < 1e-6, task
+        validate_grid_path(layout.grid, result.cells)
+        assert path_length(result.cells) == pytest.approx(result.length, abs=1e-9)
+
+
+def test_astar_paper_grid_under_5ms() -> None:
+    grid = load_layout("paper_30x30").grid
+    times = []
+    for _ in range(5):
+        fresh = OccupancyGrid(grid.occupied)  # cold: the adjacency cache is rebuilt
+        t0 = time.perf_counter()
+        AStarPlanner().plan(fresh, (0, 0), (29, 29), np.random.default_rng(0))
+        times.append(time.perf_counter() - t0)
+    assert min(times) < 5e-3, times
