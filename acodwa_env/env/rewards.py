@@ -51,7 +51,7 @@ class GoalDistance:
                 vals.append(cost)
         self.graph = coo_matrix((vals, (rows, cols)), shape=(h * w, h * w)).tocsr()
         self._cache: dict[tuple[int, int], NDArray[np.float64]] = {}
-        self._stack_keys: list[tuple[int, int]] = []
+        self._stack_cells = np.zeros((0, 2), dtype=np.int64)
         self._stack = np.zeros((0, h, w))
 
     def field(self, goal_cell: tuple[int, int]) -> NDArray[np.float64]:
@@ -70,10 +70,10 @@ class GoalDistance:
         g = self.grid
         if len(xy) == 0:
             return np.zeros(0)
-        keys = [g.world_to_cell(float(x), float(y)) for x, y in goals]
-        if keys != self._stack_keys:
-            self._stack = np.stack([self.field(k) for k in keys])
-            self._stack_keys = keys
+        cells = np.floor((goals - np.asarray(g.origin)) / g.resolution).astype(np.int64)
+        if cells.shape != self._stack_cells.shape or not np.array_equal(cells, self._stack_cells):
+            self._stack = np.stack([self.field((int(c[0]), int(c[1]))) for c in cells])
+            self._stack_cells = cells
         return _geodesic(
             np.ascontiguousarray(xy, dtype=np.float64), np.asarray(goals, dtype=np.float64),
             self._stack, g.resolution, g.origin[0], g.origin[1],

@@ -186,7 +186,7 @@ class WarehouseEnv(ParallelEnv):
         self._tasks_done = np.zeros(n, dtype=np.int64)
         self._overlays = {}
         self._starts = starts
-        poses = self.world.poses()
+        poses, _ = self.world.state()
         self._dist = self._goal_distance.distance(poses[:, :2], self._goals)
         self._contexts = {
             a: EpisodeContext(
@@ -273,7 +273,7 @@ class WarehouseEnv(ParallelEnv):
         world = self.world
         world.step(targets, self._alive)
         self.num_cycles += 1
-        poses = world.poses()
+        poses, _ = world.state()
         cfg = self.config
         d_goal = np.hypot(poses[:, 0] - self._goals[:, 0], poses[:, 1] - self._goals[:, 1])
         reached = self._alive & (d_goal <= cfg.tasks.goal_tolerance)
@@ -331,7 +331,7 @@ class WarehouseEnv(ParallelEnv):
         if lid.noise_std > 0:
             noise = self._noise_rng.normal(0.0, lid.noise_std, size=scans.shape)
             scans = np.clip(scans + noise, 0.0, lid.range)
-        vel = world.velocities(poses)
+        _, vel = world.state()
         clearance = world.clearance(poses, bodies, active)
         touching = world.contacts.touching > 0
         weights = self.config.rewards
@@ -352,8 +352,8 @@ class WarehouseEnv(ParallelEnv):
                 "goal": self._goals[i].copy(),
                 "reached_goal": bool(reached[i]),
                 "tasks_completed": int(self._tasks_done[i]),
-                "collisions": {k: int(ev[j]) for j, k in enumerate(KINDS)},
-                "in_contact": {k: bool(touching[i, j]) for j, k in enumerate(KINDS)},
+                "collisions": dict(zip(KINDS, ev.tolist(), strict=True)),
+                "in_contact": dict(zip(KINDS, touching[i].tolist(), strict=True)),
                 "min_clearance": float(clearance[i]),
                 "reward_terms": terms,
                 "time": time_now,

@@ -171,6 +171,16 @@ def raycast(
             t = _ray_grid(ox, oy, dx, dy, max_range, occ, res, gx0, gy0)
             for q in range(n_near):
                 j = near[q]
+                # bounding-circle reject: behind the origin, beyond the current hit, or off-line
+                rx = bodies[j, 0] - ox
+                ry = bodies[j, 1] - oy
+                rad = math.hypot(bodies[j, 3], bodies[j, 4])
+                along = rx * dx + ry * dy
+                if along < -rad or along - rad > t:
+                    continue
+                perp = rx * dy - ry * dx
+                if perp * perp > rad * rad:
+                    continue
                 if bodies[j, 5] == 0.0:
                     tb = _ray_box(
                         ox, oy, dx, dy, bodies[j, 0], bodies[j, 1], bodies[j, 2],

@@ -99,6 +99,7 @@ class World:
         self.field = field if field is not None else grid.distance_field(0.05)
         self._occ = np.ascontiguousarray(grid.occupied)
         self.robot_radius = config.robot.radius
+        self._state: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
 
     # ------------------------------------------------------------------ state
     def poses(self) -> NDArray[np.float64]:
@@ -157,8 +158,7 @@ class World:
             targets: (n, 2) requested (v, w) per robot; rows of non-moving robots are ignored.
             moving: (n,) robots that drive; the others brake to a stop (parked).
         """
-        poses = self.poses()
-        vel = self.velocities(poses)
+        poses, vel = self.state()
         cmd = self.config.robot.limits.clamp_commands(vel, targets, self.dt)
         cmd[~moving] = 0.0
         for i, r in enumerate(self.robots):
@@ -176,7 +176,16 @@ class World:
             self.space.step(self.sub_dt)
             self.time += self.sub_dt
             self.contacts.time = self.time
+        self._state = None
+
+    def state(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Poses (n, 3) and odometry (n, 2) after the last step, read once and cached."""
+        if self._state is None:
+            poses = self.poses()
+            self._state = (poses, self.velocities(poses))
+        return self._state
 
     def remove_robot(self, index: int) -> None:
         """Takes a robot out of the world (``finished_robots="remove"``)."""
         self.robots[index].remove(self.space)
+        self._state = None
