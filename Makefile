@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/python -m baselines.evaluate configs/experiments/quick.yaml --output runs/quick
+	$(BIN)/python -m baselines.evaluate configs/experiments/quick.yaml
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n 2
@@ -27,4 +27,4 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_env.py
 
 clean:
-	rm -rf $(VENV) runs .pytest_cache
+	rm -rf $(VENV) results runs .pytest_cache

@@ -1,0 +1,356 @@
+"""Image stages of the obstacle-positioning pipeline, eqs (3)-(7), as small pure functions.
+
+Order (each stage takes and returns plain arrays; :func:`segment` chains them):
+
+1. :func:`denoise` -- median then mean filter, eq (3).
+2. :func:`fit_photometric` + :func:`gamma_correct` -- light calibration, eq (6),
+   ``g = k_c I^gamma``, with ``k_c`` and ``gamma`` fitted so that the frame matches the expected
+   view (robust log-linear least squares; ``k_c`` may vary linearly across the image to absorb
+   uneven lighting).
+3. :func:`subtract_background` -- eq (7) with the printed condition corrected: a pixel is
+   foreground (1) when ``|f - B| > delta`` (the paper prints ``< delta``, which marks the
+   background).
+4. :func:`shade_mask` -- shade removal (eq 4's purpose): foreground pixels that are a uniformly
+   darker copy of the expected floor texture (ratio in a band, high local correlation) are cast
+   shadows, not obstacles.
+5. :func:`clean_mask` and :func:`find_blobs` -- morphology, contours, blob statistics.
+
+:func:`equalize` (eqs 4-5, histogram enhancement) is used on obstacle crops before the edge
+features of eq (8) (see :mod:`acodwa_env.perception.templates`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from acodwa_env.errors import AcodwaError
+from acodwa_env.perception.config import PipelineConfig
+
+
+class FrameError(AcodwaError, ValueError):
+    """A camera frame of the wrong shape, dtype or content."""
+
+
+def check_frame(frame: object, shape: tuple[int, int], name: str = "frame") -> NDArray[np.uint8]:
+    """Validates a grey camera frame.
+
+    Args:
+        frame: the array to check.
+        shape: expected (rows, columns).
+        name: what to call it in error messages.
+
+    Returns:
+        The frame as a contiguous uint8 array.
+
+    Raises:
+        FrameError: if it is not a uint8 array of the configured shape.
+    """
+    if not isinstance(frame, np.ndarray):
+        raise FrameError(f"{name} must be a numpy array, got {type(frame).__name__}")
+    if frame.dtype != np.uint8:
+        raise FrameError(
+            f"{name} has dtype {frame.dtype}; pass uint8 grey levels 0-255 "
+            "(e.g. np.clip(img, 0, 255).astype(np.uint8))"
+        )
+    if frame.shape != tuple(shape):
+        raise FrameError(
+            f"{name} has shape {frame.shape}, the camera is configured for {tuple(shape)} "
+            "(rows, columns); resize it or change CameraConfig.width/height"
+        )
+    return np.ascontiguousarray(frame)
+
+
+def denoise(img: NDArray[np.uint8], median_ksize: int = 3, mean_ksize: int = 3) -> NDArray:
+    """Eq (3): ``g1 = med{I(x-k, y-l), (k, l) in U}`` then ``g2 = (1/m) sum g1`` over U.
+
+    Args:
+        img: uint8 grey image.
+        median_ksize: odd side of the median template U (1 skips it).
+        mean_ksize: side of the mean template (1 skips it).
+
+    Returns:
+        The filtered uint8 image.
+    """
+    import cv2
+
+    out = cv2.medianBlur(img, median_ksize) if median_ksize > 1 else img
+    return cv2.blur(out, (mean_ksize, mean_ksize)) if mean_ksize > 1 else out
+
+
+@dataclass(frozen=True)
+class Photometric:
+    """Parameters of eq (6) fitted to one frame: ``k_c(u, v) = exp(c0 + q(u, v))``.
+
+    Attributes:
+        c0: log gain at the image centre.
+        quad: coefficients of ``u, v, u^2, v^2, u v`` (normalised image coordinates).
+        gamma: the gamma coefficient.
+        sigma: robust std of the residual ``g - B`` over background pixels, grey levels.
+    """
+
+    c0: float
+    quad: tuple[float, ...]
+    gamma: float
+    sigma: float
+
+    def gain(self, shape: tuple[int, int]) -> NDArray[np.float32]:
+        """The gain field ``k_c`` over an image of ``shape``."""
+        u, v = _coords(shape)
+        log_k = self.c0 + sum(c * t for c, t in zip(self.quad, _terms(u, v), strict=False))
+        return np.exp(np.broadcast_to(log_k, shape)).astype(np.float32)
+
+
+def _coords(shape: tuple[int, int]) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    h, w = shape
+    u = (np.arange(w, dtype=np.float32) - 0.5 * (w - 1)) / (0.5 * w)
+    v = (np.arange(h, dtype=np.float32) - 0.5 * (h - 1)) / (0.5 * w)
+    return np.broadcast_to(u[None, :], shape), np.broadcast_to(v[:, None], shape)
+
+
+#: Plausible range of the fitted gamma coefficient of eq (6).
+GAMMA_RANGE = (0.3, 3.0)
+
+
+def _terms(u: NDArray, v: NDArray) -> list[NDArray]:
+    return [u, v, u * u, v * v, u * v]
+
+
+def fit_photometric(
+    frame: NDArray[np.uint8], background: NDArray[np.uint8], *, stride: int = 3,
+    spatial: bool = True, n_iter: int = 4,
+) -> Photometric:  # fmt: skip
+    """Fits eq (6) so that ``k_c * frame**gamma`` matches the expected view.
+
+    Least squares on ``log B = log k_c + gamma log f`` (plus quadratic terms in u, v when
+    ``spatial``), over every ``stride``-th pixel that is neither dark nor saturated, iteratively
+    trimming residuals beyond 2.5 robust sigmas (obstacles and shadows are outliers).
+
+    Args:
+        frame: denoised uint8 frame.
+        background: denoised uint8 expected view.
+        stride: pixel subsampling.
+        spatial: let ``log k_c`` vary quadratically across the image (uneven lighting).
+        n_iter: trimming iterations.
+
+    Returns:
+        The fitted parameters (identity if too few usable pixels).
+    """
+    f = frame[::stride, ::stride].astype(np.float32)
+    b = background[::stride, ::stride].astype(np.float32)
+    u, v = _coords(frame.shape)
+    u, v = u[::stride, ::stride], v[::stride, ::stride]
+    ok = (f > 6) & (f < 249) & (b > 6) & (b < 249)
+    if ok.sum() < 50:
+        return Photometric(0.0, (), 1.0, float(np.std(f - b)))
+    lf, lb = np.log(f[ok] / 255.0), np.log(b[ok] / 255.0)
+    cols = [np.ones_like(lf), lf] + (_terms(u[ok], v[ok]) if spatial else [])
+    a = np.stack(cols, axis=1).astype(np.float64)
+    # Start from a pure gain (gamma 1) so that trimming cannot lock onto a flat subset.
+    coef = np.zeros(a.shape[1])
+    coef[0], coef[1] = float(np.median(lb - lf)), 1.0
+    for _ in range(n_iter):
+        res = lb - a @ coef
+        thr = max(2.5 * 1.4826 * float(np.median(np.abs(res))), 0.06)
+        keep = np.abs(res) < thr
+        if keep.sum() < 30:
+            break
+        ak = a[keep]
+        new = np.linalg.solve(ak.T @ ak + 1e-6 * np.eye(a.shape[1]), ak.T @ lb[keep])
+        if not (GAMMA_RANGE[0] <= new[1] <= GAMMA_RANGE[1]):
+            break  # implausible response curve: keep the previous estimate
+        coef = new
+    photo = Photometric(float(coef[0]), tuple(float(c) for c in coef[2:]), float(coef[1]), 0.0)
+    g = gamma_correct(frame, photo.gain(frame.shape), photo.gamma)[::stride, ::stride]
+    r = (g - b)[ok][keep]
+    sigma = float(1.4826 * np.median(np.abs(r - np.median(r)))) if r.size else 0.0
+    return Photometric(photo.c0, photo.quad, photo.gamma, sigma)
+
+
+def gamma_correct(
+    img: NDArray, k_c: float | NDArray[np.float32] = 1.0, gamma: float = 1.0
+) -> NDArray[np.float32]:
+    """Eq (6): ``g = 255 * k_c * (I / 255)**gamma`` (float32, not clipped).
+
+    Args:
+        img: grey image, 0-255.
+        k_c: gain, a scalar or a per-pixel field.
+        gamma: the gamma coefficient.
+
+    Returns:
+        The corrected image.
+    """
+    x = np.asarray(img, dtype=np.float32) * np.float32(1.0 / 255.0)
+    return (255.0 * k_c * np.power(x, np.float32(gamma))).astype(np.float32)
+
+
+def equalize(img: NDArray[np.uint8], clip: float = 0.0) -> NDArray[np.uint8]:
+    """Eqs (4)-(5): histogram equalisation ``g_z = 255 * G(R)``.
+
+    ``G`` is the normalised cumulative grey histogram ``f_sum(I / m)`` evaluated at the pixel
+    value ``R``; ``clip > 0`` uses CLAHE (clip limit, 8x8 tiles) instead of the global one.
+    """
+    import cv2
+
+    if clip > 0:
+        return cv2.createCLAHE(clipLimit=clip, tileGridSize=(8, 8)).apply(img)
+    return cv2.equalizeHist(img)
+
+
+def subtract_background(frame: NDArray, background: NDArray, delta: float) -> NDArray[np.uint8]:
+    """Eq (7), corrected: ``Z = 1 where |f - B| > delta`` else 0 (uint8 0/255 mask)."""
+    diff = np.abs(frame.astype(np.float32) - background.astype(np.float32))
+    return np.where(diff > delta, 255, 0).astype(np.uint8)
+
+
+def shade_mask(
+    frame: NDArray, background: NDArray, *, ratio_min: float, ratio_max: float,
+    ncc_min: float, ratio_cv: float = 0.06, ksize: int = 7,
+) -> NDArray[np.bool_]:  # fmt: skip
+    """Pixels that look like a cast shadow on the expected view (shade removal, eq 4).
+
+    A shadow darkens the floor by a roughly constant factor and keeps its texture: the ratio
+    ``f / B`` lies in ``[ratio_min, ratio_max]`` and, over a ``ksize`` window, either the
+    normalised cross-correlation of ``f`` and ``B`` exceeds ``ncc_min`` or the ratio is nearly
+    constant (coefficient of variation below ``ratio_cv``). Dark obstacles stay foreground
+    because their ratio falls below ``ratio_min``.
+    """
+    import cv2
+
+    f = np.asarray(frame, dtype=np.float32)
+    b = np.asarray(background, dtype=np.float32)
+    ratio = (f + 1.0) / (b + 1.0)
+    k = (ksize, ksize)
+    mf, mb, mr = cv2.blur(f, k), cv2.blur(b, k), cv2.blur(ratio, k)
+    cov = cv2.blur(f * b, k) - mf * mb
+    vf = np.maximum(cv2.blur(f * f, k) - mf * mf, 0.0)
+    vb = np.maximum(cv2.blur(b * b, k) - mb * mb, 0.0)
+    vr = np.maximum(cv2.blur(ratio * ratio, k) - mr * mr, 0.0)
+    ncc = cov / (np.sqrt(vf * vb) + 4.0)
+    flat = vr < (ratio_cv * mr) ** 2
+    return (ratio >= ratio_min) & (ratio <= ratio_max) & ((ncc > ncc_min) | flat)
+
+
+def clean_mask(
+    mask: NDArray[np.uint8], open_ksize: int = 3, close_ksize: int = 5, vclose: int = 0
+) -> NDArray:
+    """Opening removes speckle, closing fills texture holes inside obstacles.
+
+    ``vclose > 1`` adds a closing with a ``1 x vclose`` vertical kernel: obstacles stand
+    upright, so parts stacked in one column (a worker's legs and vest, split by a stripe that
+    matches the background) are joined without merging side-by-side obstacles.
+    """
+    import cv2
+
+    out = mask
+    if open_ksize > 1:
+        out = cv2.morphologyEx(out, cv2.MORPH_OPEN, np.ones((open_ksize, open_ksize), np.uint8))
+    if close_ksize > 1:
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (close_ksize, close_ksize))
+        out = cv2.morphologyEx(out, cv2.MORPH_CLOSE, k)
+    if vclose > 1:
+        out = cv2.morphologyEx(out, cv2.MORPH_CLOSE, np.ones((vclose, 1), np.uint8))
+    return out
+
+
+@dataclass(frozen=True)
+class Blob:
+    """One connected foreground region.
+
+    Attributes:
+        x, y, w, h: bounding box, pixels.
+        area: pixel count.
+        mask: (h, w) bool mask inside the bounding box.
+        contour: (k, 2) outer contour points (u, v).
+        bottom: (w,) lowest foreground row of each column of the box (-1 where empty).
+        truncated: the blob touches the left, right or bottom image border.
+    """
+
+    x: int
+    y: int
+    w: int
+    h: int
+    area: int
+    mask: NDArray[np.bool_]
+    contour: NDArray[np.int32]
+    bottom: NDArray[np.int64]
+    truncated: bool
+
+
+def find_blobs(mask: NDArray[np.uint8], min_area: int) -> list[Blob]:
+    """External contours of the cleaned mask, filled, as :class:`Blob` records (area >= min)."""
+    import cv2
+
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    rows, cols = mask.shape
+    blobs: list[Blob] = []
+    for c in contours:
+        x, y, w, h = cv2.boundingRect(c)
+        sub = np.zeros((h, w), np.uint8)
+        cv2.drawContours(sub, [c - np.array([x, y])], -1, 1, thickness=-1)
+        area = int(sub.sum())
+        if area < min_area:
+            continue
+        m = sub.astype(bool)
+        any_col = m.any(axis=0)
+        bottom = np.where(any_col, h - 1 - np.argmax(m[::-1], axis=0), -1) + np.where(any_col, y, 0)
+        trunc = x <= 0 or x + w >= cols or y + h >= rows
+        blobs.append(Blob(x, y, w, h, area, m, c.reshape(-1, 2), bottom, trunc))
+    return blobs
+
+
+@dataclass(frozen=True)
+class Segmentation:
+    """Every intermediate image of :func:`segment` (for tests and documentation figures)."""
+
+    denoised: NDArray[np.uint8]
+    background: NDArray[np.uint8]
+    photometric: Photometric
+    calibrated: NDArray[np.float32]
+    foreground: NDArray[np.uint8]
+    shade: NDArray[np.bool_]
+    mask: NDArray[np.uint8]
+    blobs: list[Blob]
+    delta: float
+
+
+def segment(
+    frame: NDArray[np.uint8], expected: NDArray[np.uint8], cfg: PipelineConfig,
+    floor: NDArray[np.bool_] | None = None,
+) -> Segmentation:  # fmt: skip
+    """Runs eqs (3), (6), (7), shade removal and morphology on a frame.
+
+    Args:
+        frame: uint8 camera frame.
+        expected: uint8 expected view of the static map from the same pose (eq 7's B).
+        cfg: pipeline parameters.
+        floor: where the expected view shows floor (shadows are only looked for there);
+            None: everywhere.
+
+    Returns:
+        All intermediate results and the blobs.
+    """
+    den = denoise(frame, cfg.median_ksize, cfg.mean_ksize)
+    bg = denoise(expected, cfg.median_ksize, cfg.mean_ksize)
+    photo = fit_photometric(den, bg, stride=cfg.fit_stride)
+    cal = gamma_correct(den, photo.gain(den.shape), photo.gamma)
+    delta = max(cfg.delta, cfg.delta_sigmas * photo.sigma)
+    gain = photo.gain(den.shape)
+    # Where the camera saturated, the frame cannot exceed the calibrated value of 255.
+    bg_eff = np.minimum(bg.astype(np.float32), gamma_correct(np.float32(250.0), gain, photo.gamma))
+    fg = subtract_background(cal, bg_eff, delta)
+    shade = np.zeros(fg.shape, dtype=bool)
+    cand = fg > 0 if floor is None else (fg > 0) & floor
+    rows = np.flatnonzero(cand.any(axis=1))
+    if rows.size:  # shade test only on the rows that hold candidates (plus the window)
+        r0, r1 = max(int(rows[0]) - 4, 0), min(int(rows[-1]) + 5, fg.shape[0])
+        shade[r0:r1] = cand[r0:r1] & shade_mask(
+            cal[r0:r1], bg_eff[r0:r1], ratio_min=cfg.shadow_ratio_min,
+            ratio_max=cfg.shadow_ratio_max, ncc_min=cfg.shadow_ncc, ratio_cv=cfg.shadow_ratio_cv,
+            ksize=5,
+        )  # fmt: skip
+    kept = np.where(shade, 0, fg).astype(np.uint8)
+    mask = clean_mask(kept, cfg.open_ksize, cfg.close_ksize, cfg.vclose_ksize)
+    return Segmentation(den, bg, photo, cal, fg, shade, mask, find_blobs(mask, cfg.min_area), delta)
