@@ -125,6 +125,26 @@ class RewardConfig(_Frozen):
     time: float = Field(-0.01, description="per control step")
 
 
+class PerceptionConfig(_Frozen):
+    """Camera obstacle positioning (paper eqs 1-8) added to the observations."""
+
+    enabled: bool = Field(False, description="add a 'detections' observation (needs OpenCV)")
+    n_slots: int = Field(8, ge=1, le=64, description="detections kept, nearest first")
+    every: int = Field(
+        1, ge=1, le=100, description="camera frame every N control steps; held in between"
+    )
+    camera: dict[str, Any] = Field(
+        default_factory=dict, description="acodwa_env.perception.CameraConfig fields"
+    )
+    pipeline: dict[str, Any] = Field(
+        default_factory=dict, description="acodwa_env.perception.PipelineConfig fields"
+    )
+    lighting: dict[str, Any] = Field(
+        default_factory=dict, description="acodwa_env.perception.LightingConfig fields"
+    )
+    noise: bool = Field(True, description="sensor noise from the episode's noise stream")
+
+
 class EnvConfig(_Frozen):
     """Complete configuration of a :class:`acodwa_env.env.WarehouseEnv`."""
 
@@ -138,6 +158,7 @@ class EnvConfig(_Frozen):
     obstacles: ObstacleConfig = Field(default_factory=ObstacleConfig)
     tasks: TaskConfig = Field(default_factory=TaskConfig)
     rewards: RewardConfig = Field(default_factory=RewardConfig)
+    perception: PerceptionConfig = Field(default_factory=PerceptionConfig)
     finished_robots: Literal["obstacle", "remove"] = Field(
         "obstacle", description="obstacle: robots that arrived stay parked; remove: they vanish"
     )

@@ -60,9 +60,22 @@ class ObservationBuilder:
                 ),
             }
         )
-        self.flat_dim = lid.n_rays + 8
+        self.det_scale: NDArray[np.float32] | None = None
+        if config.perception.enabled:
+            from acodwa_env.perception.detection import observation_bounds
+
+            low, high = observation_bounds(config.perception.n_slots, self.det_range(config))
+            self.dict_space["detections"] = spaces.Box(low, high, dtype=F32)
+            self.det_scale = np.maximum(np.abs(low), np.abs(high))
+        n_det = 0 if self.det_scale is None else self.det_scale.size
+        self.flat_dim = lid.n_rays + 8 + n_det
         self.flat_space = spaces.Box(-1.0, 1.0, (self.flat_dim,), F32)
         self.space = self.flat_space if config.observation == "flat" else self.dict_space
+
+    @staticmethod
+    def det_range(config: EnvConfig) -> float:
+        """Maximum detection range of the camera (its ``max_range``, default 8 m)."""
+        return float(config.perception.camera.get("max_range", 8.0))
 
     def build(
         self,
@@ -71,6 +84,7 @@ class ObservationBuilder:
         vel: NDArray[np.float64],
         goals: NDArray[np.float64],
         indices: NDArray[np.int64],
+        detections: NDArray[np.float32] | None = None,
     ) -> list[dict[str, NDArray[np.float32]] | NDArray[np.float32]]:
         """The observations of robots ``indices``, vectorised.
 
@@ -80,6 +94,7 @@ class ObservationBuilder:
             vel: (n, 2) measured velocities.
             goals: (n, 2) world goals.
             indices: robots to observe.
+            detections: (n, n_slots, 6) encoded camera detections when perception is on.
 
         Returns:
             One dict (or flat array) per index, inside :attr:`space`.
@@ -104,12 +119,20 @@ class ObservationBuilder:
                     c, s, 2 * (x - x0) / (x1 - x0) - 1, 2 * (y - y0) / (y1 - y0) - 1,
                 ]
             ).astype(F32)  # fmt: skip
-            flat = np.clip(np.concatenate([lidar / F32(self.range), tail], axis=1), -1.0, 1.0)
+            parts = [lidar / F32(self.range), tail]
+            if detections is not None and self.det_scale is not None:
+                det = detections[indices] / self.det_scale
+                parts.append(det.reshape(len(indices), -1).astype(F32))
+            flat = np.clip(np.concatenate(parts, axis=1), -1.0, 1.0)
             return list(flat)
         goal = np.column_stack([gx, gy]).astype(F32)
         velocity = np.column_stack([v, w]).astype(F32)
         pose = np.column_stack([x, y, th]).astype(F32)
-        return [
+        out = [
             {"lidar": lidar[k], "goal": goal[k], "velocity": velocity[k], "pose": pose[k]}
             for k in range(len(indices))
         ]
+        if detections is not None:
+            for k, i in enumerate(indices):
+                out[k]["detections"] = detections[i]
+        return out

@@ -127,6 +127,13 @@ class WarehouseEnv(ParallelEnv):
         self._goal_distance = GoalDistance(self.layout.grid)
         self._field = self.layout.grid.distance_field(0.05)
         self._reach_cache: dict[str, Any] = {}
+        self._perception: Any = None
+        if cfg.perception.enabled:
+            from acodwa_env.perception import Perception
+
+            pc = cfg.perception
+            self._perception = Perception(self.layout, pc.camera or None, pc.pipeline or None)
+        self._detections: NDArray[np.float32] | None = None
         self._renderer: Renderer | None = None
         self._window: Any = None
         self._overlays: dict[int, Overlay] = {}
@@ -185,6 +192,7 @@ class WarehouseEnv(ParallelEnv):
         self._present = np.ones(n, dtype=bool)
         self._tasks_done = np.zeros(n, dtype=np.int64)
         self._overlays = {}
+        self._detections = None
         self._starts = starts
         poses, _ = self.world.state()
         self._dist = self._goal_distance.distance(poses[:, :2], self._goals)
@@ -336,7 +344,8 @@ class WarehouseEnv(ParallelEnv):
         touching = world.contacts.touching > 0
         weights = self.config.rewards
         zero_ev = np.zeros(3, dtype=np.int64)
-        built = self._obs.build(scans, poses, vel, self._goals, live)
+        dets = self._camera(poses, bodies, live) if self._perception is not None else None
+        built = self._obs.build(scans, poses, vel, self._goals, live, dets)
         obs: dict[str, Any] = dict(zip(self.agents, built, strict=True))
         infos: dict[str, dict[str, Any]] = {}
         time_now = world.time
@@ -359,6 +368,32 @@ class WarehouseEnv(ParallelEnv):
                 "time": time_now,
             }
         return obs, infos
+
+    def _camera(
+        self, poses: NDArray[np.float64], bodies: NDArray[np.float64], live: NDArray[np.int64]
+    ) -> NDArray[np.float32]:
+        """Encoded camera detections (n, n_slots, 6) of the live robots (eqs 1-8)."""
+        from acodwa_env.perception import encode_detections
+
+        pc = self.config.perception
+        n = self.config.n_robots
+        if self._detections is None:
+            self._detections = np.zeros((n, pc.n_slots, 6), dtype=np.float32)
+        if (self.num_cycles - 1) % pc.every != 0 and self.num_cycles > 0:
+            return self._detections
+        heights = {"robot": 0.4, "worker": 1.7, "cart": 1.0}
+        rows = []
+        for b in bodies:
+            owner = int(b[6])
+            cls = "robot" if owner >= 0 else ("worker" if b[5] == 1.0 else "cart")
+            rows.append((b[0], b[1], b[2], 2 * b[3], 2 * b[4], heights[cls], cls, owner))
+        rng = self._noise_rng if pc.noise else None
+        max_range = ObservationBuilder.det_range(self.config)
+        for i in live:
+            objs = [r[:7] for r in rows if r[7] != i]
+            dets = self._perception.observe(poses[i], objs, rng, pc.lighting or None)
+            self._detections[i] = encode_detections(dets, pc.n_slots, max_range)
+        return self._detections
 
     # ------------------------------------------------------------------ extras
     def state(self) -> NDArray[np.float32]:

@@ -1,0 +1,396 @@
+"""Run-folder metadata and the summary: mean and 95 % CI per policy x scenario, paired differences.
+
+Statistics are over episodes (seeds): each metric is first averaged over the robots of an
+episode, then the episode means give the mean, the Student-t 95 % confidence interval, the median
+and the IQR. Paired differences subtract the baseline policy's episode mean on the same seed.
+Everything is recomputed from ``results.csv``, so the summary can always be rebuilt.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import shutil
+import subprocess
+import time
+from collections import defaultdict
+from collections.abc import Iterable, Mapping, Sequence
+from importlib import metadata as importlib_metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import stats as sps
+
+from acodwa_env.evaluation.experiment import EvaluationError
+from acodwa_env.evaluation.recorder import (
+    KEY_COLUMNS,
+    TIMING_COLUMNS,
+    ResultsStore,
+    read_csv_rows,
+)
+
+#: (summary name, CSV column, successes only, description)
+SUMMARY_METRICS: tuple[tuple[str, str, bool, str], ...] = (
+    ("success", "success", False, "success rate"),
+    ("collision_free_success", "collision_free_success", False, "collision-free success rate"),
+    ("timeout", "timeout", False, "timeout rate"),
+    ("collisions_robot", "collisions_robot", False, "robot-robot events per robot"),
+    ("collisions_static", "collisions_static", False, "robot-shelf/wall events per robot"),
+    ("collisions_obstacle", "collisions_obstacle", False, "robot-worker/cart events per robot"),
+    ("contact_time", "contact_time", False, "contact time, s"),
+    ("near_misses", "near_misses", False, "near misses per robot"),
+    ("path_length", "path_length", True, "executed path length (successes), m"),
+    ("path_ratio", "path_ratio", True, "L / L* (successes)"),
+    ("turns", "turns", True, "trajectory turns (successes)"),
+    ("in_place_rotations", "in_place_rotations", True, "in-place rotations (successes)"),
+    ("heading_change", "heading_change", True, "total heading change (successes), rad"),
+    ("heading_reversals", "heading_reversals", True, "heading reversals (successes)"),
+    ("plan_length", "plan_length", False, "global plan length, m"),
+    ("plan_turns", "plan_turns", False, "global plan grid turns"),
+    ("time_to_goal", "time_to_goal", False, "time to goal, failures censored at T_max, s"),
+    ("time_to_goal_success", "time_to_goal", True, "time to goal over successes, s"),
+    ("tasks_completed", "tasks_completed", False, "tasks completed per robot"),
+    ("throughput_per_min", "fleet_throughput_per_min", False, "fleet throughput, tasks/min"),
+    ("convergence_iter", "convergence_iter", False, "convergence iteration"),
+    ("stagnation_iter", "stagnation_iter", False, "stagnation iteration (W = 50)"),
+    ("n_replans", "n_replans", False, "global replans per robot"),
+    ("plan_time_ms", "plan_time_ms", False, "global planning time, ms"),
+    ("step_time_mean_ms", "step_time_mean_ms", False, "local step time mean, ms"),
+    ("step_time_p95_ms", "step_time_p95_ms", False, "local step time p95, ms"),
+)
+
+
+def _num(s: str | None) -> float:
+    if s is None or s == "":
+        return math.nan
+    try:
+        return float(s)
+    except ValueError:
+        return math.nan
+
+
+def canonical_rows(rows: Iterable[Mapping[str, str]]) -> list[tuple[tuple[str, str], ...]]:
+    """Rows sorted by key without the wall-clock columns: equal for equal results."""
+    keep = [
+        sorted((k, v) for k, v in r.items() if k not in TIMING_COLUMNS and k != "error")
+        for r in rows
+    ]
+
+    def sort_key(r: list[tuple[str, str]]) -> tuple[Any, ...]:
+        d = dict(r)
+        return tuple(int(d[k]) if k == "seed" else d[k] for k in KEY_COLUMNS)
+
+    return [tuple(r) for r in sorted(keep, key=sort_key)]
+
+
+def describe(values: Sequence[float]) -> dict[str, float]:
+    """Mean, 95 % CI half-width (Student t), median, IQR and n of the finite values."""
+    v = np.asarray([x for x in values if math.isfinite(x)], dtype=np.float64)
+    n = int(v.size)
+    if n == 0:
+        return {"mean": math.nan, "ci95": math.nan, "median": math.nan, "iqr": math.nan, "n": 0}
+    ci = float(sps.t.ppf(0.975, n - 1) * np.std(v, ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+    q1, q3 = np.percentile(v, [25, 75])
+    return {
+        "mean": float(np.mean(v)),
+        "ci95": ci,
+        "median": float(np.median(v)),
+        "iqr": float(q3 - q1),
+        "n": n,
+    }
+
+
+def episode_means(rows: Iterable[Mapping[str, str]]) -> dict[tuple[str, str], dict[str, dict]]:
+    """(scenario, policy) -> metric -> seed -> mean over the episode's robots."""
+    acc: dict[tuple[str, str], dict[str, dict[int, list[float]]]] = defaultdict(
+        lambda: defaultdict(lambda: defaultdict(list))
+    )
+    for r in rows:
+        group = acc[(r["scenario"], r["policy"])]
+        seed = int(r["seed"])
+        ok = _num(r.get("success")) == 1.0
+        for name, col, only_success, _ in SUMMARY_METRICS:
+            if only_success and not ok:
+                continue
+            group[name][seed].append(_num(r.get(col)))
+        group["_errors"][seed].append(1.0 if r.get("status") == "error" else 0.0)
+    out: dict[tuple[str, str], dict[str, dict]] = {}
+    for g, metrics in acc.items():
+        out[g] = {}
+        for name, per_seed in metrics.items():
+            means = {}
+            for seed, vals in per_seed.items():
+                finite = [x for x in vals if math.isfinite(x)]
+                means[seed] = float(np.mean(finite)) if finite else math.nan
+            out[g][name] = means
+    return out
+
+
+def _ordered(keys: Iterable[tuple[str, str]], scenarios: Sequence[str], policies: Sequence[str]):
+    def rank(name: str, order: Sequence[str]) -> tuple[int, str]:
+        return (order.index(name) if name in order else len(order), name)
+
+    return sorted(keys, key=lambda k: (rank(k[0], scenarios), rank(k[1], policies)))
+
+
+def summarize(
+    rows: Sequence[Mapping[str, str]],
+    baseline: str,
+    scenarios: Sequence[str] = (),
+    policies: Sequence[str] = (),
+) -> dict[str, Any]:
+    """The summary numbers of a results table (see the module docstring).
+
+    Args:
+        rows: the CSV rows.
+        baseline: the policy label of the paired differences.
+        scenarios: display order of the scenarios (others follow alphabetically).
+        policies: display order of the policies (the baseline first by default).
+
+    Returns:
+        ``{"baseline", "table": {scenario: {policy: {metric: stats}}}, "paired": ...}``.
+    """
+    means = episode_means(rows)
+    policies = list(policies) or [baseline]
+    order = _ordered(means, scenarios, policies)
+    table: dict[str, dict[str, dict[str, Any]]] = defaultdict(dict)
+    paired: dict[str, dict[str, dict[str, Any]]] = defaultdict(dict)
+    for sc, pol in order:
+        metrics = means[(sc, pol)]
+        entry = {
+            name: describe(list(metrics.get(name, {}).values())) for name, *_ in SUMMARY_METRICS
+        }
+        entry["episodes"] = len(metrics["_errors"])
+        entry["errors"] = int(sum(v > 0 for v in metrics["_errors"].values()))
+        table[sc][pol] = entry
+    for sc, pol in order:
+        metrics = means[(sc, pol)]
+        base = means.get((sc, baseline))
+        if base is None or pol == baseline:
+            continue
+        diffs = {}
+        for name, *_ in SUMMARY_METRICS:
+            a, b = metrics.get(name, {}), base.get(name, {})
+            d = [a[s] - b[s] for s in sorted(set(a) & set(b))]
+            diffs[name] = describe(d)
+        paired[sc][pol] = diffs
+    return {"baseline": baseline, "table": dict(table), "paired": dict(paired)}
+
+
+def _cell(d: Mapping[str, float]) -> str:
+    if d["n"] == 0:
+        return "–"
+    if math.isnan(d["ci95"]):
+        return f"{d['mean']:.3g}"
+    return f"{d['mean']:.3g} ± {d['ci95']:.2g}"
+
+
+def _metric_note(name: str) -> str:
+    return next(desc for n, _, _, desc in SUMMARY_METRICS if n == name)
+
+
+def summary_markdown(summary: Mapping[str, Any], title: str) -> str:
+    """Markdown tables: per scenario, metrics x policies, then paired differences."""
+    lines = [f"# {title}", "", "Mean ± 95 % CI over episodes (robots averaged per episode).", ""]
+    for sc, pols in summary["table"].items():
+        names = list(pols)
+        lines += [f"## {sc}", "", "| metric | " + " | ".join(names) + " |"]
+        lines.append("|---" * (len(names) + 1) + "|")
+        lines.append("| episodes (errors) | " + " | ".join(
+            f"{pols[p]['episodes']} ({pols[p]['errors']})" for p in names) + " |")  # fmt: skip
+        for name, *_ in SUMMARY_METRICS:
+            if all(pols[p][name]["n"] == 0 for p in names):
+                continue
+            cells = " | ".join(_cell(pols[p][name]) for p in names)
+            lines.append(f"| {_metric_note(name)} | {cells} |")
+        lines.append("")
+        conv = [p for p in names if pols[p]["convergence_iter"]["n"]]
+        if conv:
+            lines += ["Convergence iteration, median [IQR]: " + ", ".join(
+                f"{p} {pols[p]['convergence_iter']['median']:.0f} "
+                f"[{pols[p]['convergence_iter']['iqr']:.0f}]" for p in conv), ""]  # fmt: skip
+        pair = summary["paired"].get(sc)
+        if pair:
+            others = list(pair)
+            lines += [f"Paired differences against {summary['baseline']} (same seeds):", ""]
+            lines.append(
+                "| metric | " + " | ".join(f"{p} − {summary['baseline']}" for p in others) + " |"
+            )
+            lines.append("|---" * (len(others) + 1) + "|")
+            for name, *_ in SUMMARY_METRICS:
+                if all(pair[p][name]["n"] == 0 for p in others):
+                    continue
+                lines.append(f"| {_metric_note(name)} | " + " | ".join(
+                    _cell(pair[p][name]) for p in others) + " |")  # fmt: skip
+            lines.append("")
+    return "\n".join(lines)
+
+
+def write_summary(
+    folder: str | Path,
+    baseline: str,
+    title: str,
+    scenarios: Sequence[str] = (),
+    policies: Sequence[str] = (),
+) -> dict[str, Any]:
+    """Recomputes the summary from ``results.csv`` and writes summary.json and summary.md."""
+    folder = Path(folder)
+    summary = summarize(read_csv_rows(folder / "results.csv"), baseline, scenarios, policies)
+    (folder / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
+    (folder / "summary.md").write_text(summary_markdown(summary, title) + "\n")
+    return summary
+
+
+# ---------------------------------------------------------------------------- metadata
+def package_versions() -> dict[str, str | None]:
+    """Versions of the packages that shape results."""
+    out: dict[str, str | None] = {}
+    for p in ("acodwa_env", "numpy", "scipy", "pymunk", "pettingzoo", "gymnasium", "pydantic",
+              "numba", "matplotlib", "torch", "stable-baselines3", "ray"):  # fmt: skip
+        try:
+            out[p] = importlib_metadata.version(p)
+        except importlib_metadata.PackageNotFoundError:
+            out[p] = None
+    return out
+
+
+def git_state(cwd: str | Path | None = None) -> dict[str, Any]:
+    """Commit hash and dirty flag of the working tree (None outside git)."""
+
+    def run(*args: str) -> str | None:
+        try:
+            r = subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, timeout=10)
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return r.stdout.strip() if r.returncode == 0 else None
+
+    status = run("status", "--porcelain")
+    return {
+        "commit": run("rev-parse", "HEAD"),
+        "dirty": bool(status) if status is not None else None,
+    }
+
+
+def machine_info() -> dict[str, Any]:
+    """Hardware and interpreter (ALGORITHMS §4.6 asks to record the hardware)."""
+    return {
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "python": platform.python_version(),
+        "hostname": platform.node(),
+    }
+
+
+def new_metadata(snapshot: Mapping[str, Any], definitions: Mapping[str, Any]) -> dict[str, Any]:
+    """The metadata of a run folder: config snapshot, definitions hashes, environment."""
+    return {
+        "config": snapshot,
+        "definitions": definitions,
+        "versions": package_versions(),
+        "git": git_state(Path(__file__).resolve().parent),
+        "machine": machine_info(),
+        "runs": [],
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+
+
+def definition_conflicts(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:
+    """Names whose scenario or policy definitions differ between two metadata definitions."""
+    bad = []
+    if old.get("env_entry_point") != new.get("env_entry_point"):
+        bad.append(
+            f"env_entry_point ({old.get('env_entry_point')} vs {new.get('env_entry_point')})"
+        )
+    for kind in ("scenarios", "policies"):
+        for name, h in new.get(kind, {}).items():
+            if name in old.get(kind, {}) and old[kind][name] != h:
+                bad.append(f"{kind}.{name}")
+    return bad
+
+
+# ---------------------------------------------------------------------------- run folders
+OUTPUT_FILES = ("results.csv", "results.index.jsonl", "metadata.json", "summary.json", "summary.md")
+OUTPUT_DIRS = ("trajectories", "plots", "video")
+
+
+def clear_outputs(folder: Path) -> None:
+    """Deletes the files and folders this tool writes in a run folder (nothing else)."""
+    for name in OUTPUT_FILES:
+        (folder / name).unlink(missing_ok=True)
+    for name in OUTPUT_DIRS:
+        shutil.rmtree(folder / name, ignore_errors=True)
+
+
+def _read_metadata(path: Path) -> dict[str, Any] | None:
+    if not path.exists():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except ValueError as exc:
+        raise EvaluationError(
+            f"{path} is not valid JSON ({exc}); fix it or pass --overwrite to start over"
+        ) from None
+
+
+def open_run_folder(
+    store: ResultsStore,
+    definitions: Mapping[str, Any],
+    snapshot: Mapping[str, Any],
+    *,
+    resume: bool,
+    overwrite: bool,
+    repair: bool,
+) -> tuple[dict[str, Any], set[tuple[str, str, int]]]:
+    """Checks a run folder before any episode runs and writes its metadata.
+
+    Args:
+        store: the folder's results file.
+        definitions: env entry point and per-scenario / per-policy definition hashes.
+        snapshot: the experiment as run (stored under ``config``).
+        resume: continue existing results.
+        overwrite: delete this tool's outputs first.
+        repair: cut a damaged results file back to its last verified episode.
+
+    Returns:
+        The metadata and the keys already done.
+
+    Raises:
+        EvaluationError: for results of a different config, or existing results without
+            ``resume``; ResultsCorruptError for a damaged results file.
+    """
+    folder = store.folder
+    if overwrite:
+        clear_outputs(folder)
+    meta_path = folder / "metadata.json"
+    meta = _read_metadata(meta_path)
+    if meta is not None:
+        conflicts = definition_conflicts(meta.get("definitions", {}), definitions)
+        if conflicts:
+            raise EvaluationError(
+                f"{folder} holds results of a different config (changed: {', '.join(conflicts)}); "
+                "choose another --output or pass --overwrite"
+            )
+    elif store.exists():
+        raise EvaluationError(f"{folder} holds results without metadata.json; pass --overwrite")
+    if store.exists():
+        if not resume:
+            raise EvaluationError(
+                f"{folder} already holds results; pass --resume to continue them "
+                "or --overwrite to start over"
+            )
+        done = store.done_keys(store.verify(repair=repair))
+    else:
+        store.reset()
+        done = set()
+    if meta is None:
+        meta = new_metadata(snapshot, definitions)
+    else:
+        for kind in ("scenarios", "policies"):
+            meta["definitions"].setdefault(kind, {}).update(definitions[kind])
+        meta["config"] = dict(snapshot)
+    meta_path.write_text(json.dumps(meta, indent=2) + "\n")
+    return meta, done

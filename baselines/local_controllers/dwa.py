@@ -1,0 +1,439 @@
+"""Dynamic Window Approach (Fox, Burgard & Thrun 1997), eqs (14)-(18).
+
+The equations are read as corrected in ALGORITHMS §3.1.
+
+One decision, vectorised over all candidates:
+
+1. U_S (eq 14): u ∈ [v_min, v_max], ω ∈ [−ω_max, ω_max].
+2. U_d (eq 16): u ∈ [u_c − a_brake·Δt, u_c + a_lin·Δt], ω ∈ [ω_c − α·Δt, ω_c + α·Δt]; sample
+   n_u × n_ω (9 × 21) on U_S ∩ U_d.
+3. Roll every candidate out for T = 2 s at 0.1 s with :func:`acodwa_env.kinematics.unicycle_step`
+   (one broadcast call: constant-(u, ω) arcs are exact at every sample time), footprint clearance
+   against the static distance field and the dynamic lidar points.
+4. U_a (eq 15 corrected): u ≤ √(2·a_brake·d_free), d_free the arc length to the first contact;
+   optionally |ω| ≤ √(2·α·φ_free) with φ_free = |ω|·t_hit. U = U_S ∩ U_a ∩ U_d (eq 17).
+5. Critic scores (eq 18 corrected), min-max (or sum) normalised over U, weighted sum
+   G = l·h̃ + m·c̃ + n·ṽ with l + m + n = 1; optional 3 × 3 box smoothing over the (u, ω) grid.
+   A weight adapter (the improved ACO-DWA, eqs 19-22) may replace (l, m, n) each step.
+6. U = ∅: brake at a_brake along the current arc; after a 2 s stall rotate in place towards the
+   target.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from acodwa_env.errors import ConfigError
+from acodwa_env.kinematics import DriveLimits, unicycle_step
+from acodwa_env.policy import EpisodeContext
+from baselines.local_controllers.critics import (
+    CriticContext,
+    Footprint,
+    Rollouts,
+    footprint_clearance,
+    make_critic,
+)
+from baselines.local_controllers.scan import Scan, static_distance_field
+
+NOMINAL_WEIGHTS: dict[str, float] = {"heading": 0.45, "clearance": 0.30, "velocity": 0.25}
+
+
+class WeightAdapter(Protocol):
+    """Replaces the objective weights each step (the improved ACO-DWA, eqs 19-22)."""
+
+    def reset(self, context: EpisodeContext) -> None:
+        """Clears per-episode state."""
+        ...
+
+    def update(
+        self,
+        *,
+        scan: Scan,
+        rollouts: Rollouts,
+        admissible: NDArray[np.bool_],
+        scores: Mapping[str, NDArray[np.float64]],
+        weights: Mapping[str, float],
+    ) -> tuple[dict[str, float], NDArray[np.bool_] | None]:
+        """Returns the weights to use now and an optional extra admissibility mask."""
+        ...
+
+
+@dataclass
+class Decision:
+    """One DWA decision.
+
+    Attributes:
+        v: chosen linear velocity, m/s.
+        w: chosen angular velocity, rad/s.
+        trajectory: (T+1, 2) predicted positions of the chosen candidate (start included).
+        n_candidates: sampled candidates.
+        n_admissible: |U| (eq 17).
+        weights: the (l, m, n, ...) weights used, by critic name.
+        breakdown: per critic, the chosen candidate's raw and normalised score.
+        recovery: None, ``"brake"`` (U empty) or ``"rotate"`` (stall escape).
+    """
+
+    v: float
+    w: float
+    trajectory: NDArray[np.float64]
+    n_candidates: int
+    n_admissible: int
+    weights: dict[str, float]
+    breakdown: dict[str, tuple[float, float]] = field(default_factory=dict)
+    recovery: str | None = None
+
+
+def rollout(
+    pose: Sequence[float], v: NDArray[np.float64], w: NDArray[np.float64], t: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Poses of constant-(v, ω) candidates at times ``t`` (exact arcs, one broadcast call).
+
+    Args:
+        pose: start (x, y, theta).
+        v: (n,) linear velocities.
+        w: (n,) angular velocities.
+        t: (T,) times after the start, s.
+
+    Returns:
+        x, y, theta arrays of shape (n, T).
+    """
+    return unicycle_step(pose[0], pose[1], pose[2], v[:, None], w[:, None], t[None, :])
+
+
+def normalise(term: NDArray[np.float64], mask: NDArray[np.bool_], mode: str) -> NDArray[np.float64]:
+    """Normalises a term over the admissible set (eq 18, ALGORITHMS §1.6).
+
+    Args:
+        term: (n,) raw scores.
+        mask: (n,) admissible candidates.
+        mode: ``"minmax"`` ((x − min)/(max − min), Fox) or ``"sum"`` (x/Σx, the §1.2 option).
+
+    Returns:
+        (n,) normalised scores, 0 outside ``mask`` and where the term does not discriminate.
+    """
+    out = np.zeros_like(term, dtype=np.float64)
+    vals = term[mask]
+    if vals.size == 0:
+        return out
+    if mode == "minmax":
+        lo, hi = float(vals.min()), float(vals.max())
+        if hi - lo > 1e-12:
+            out[mask] = (vals - lo) / (hi - lo)
+    else:
+        total = float(np.abs(vals).sum())
+        if total > 1e-12:
+            out[mask] = vals / total
+    return out
+
+
+class DynamicWindowController:
+    """The DWA local controller (eqs 14-18, ALGORITHMS §1.6 defaults).
+
+    Args:
+        n_v: linear velocity samples across U_d (n_u).
+        n_w: angular velocity samples across U_d (n_ω).
+        horizon: prediction horizon T, s.
+        rollout_dt: rollout sample step, s.
+        weights: critic name -> weight; normalised to sum 1 (l, m, n).
+        normalisation: ``"minmax"`` or ``"sum"``.
+        smoothing: 3 × 3 box blur of G over the (u, ω) grid (eq 18's σ).
+        c_max: clearance clip, m.
+        angular_admissibility: also require |ω| ≤ √(2·α·φ_free).
+        reaction: add one control period of travel to the braking distance of eq (15).
+        prefer_collision_free: restrict U to candidates without contact over the horizon when
+            any exists; eq (15)'s braking condition alone is the fallback tier. Eq (15) is a
+            one-shot guarantee: a sample step of 0.12 m at speed, the 0.05 m field and the real
+            drive's small deviations make a candidate that was just admissible inadmissible
+            one step later, and braking then ends at a shelf corner.
+        stall_time: seconds of stall (U empty or standing still) before rotating in place.
+        inflation: footprint inflation, m.
+        n_circles: circles covering the footprint.
+        dynamic_inflation: extra margin around dynamic lidar points, m.
+        heading_margin: see :class:`~baselines.local_controllers.critics.HeadingCritic`, m.
+        lookahead: carrot distance along the path for the heading critic, m.
+        heading_carrot: heading against a carrot ahead of each end pose (see HeadingCritic).
+        field_resolution: distance field spacing, m.
+        weight_adapter: optional :class:`WeightAdapter` (the improved ACO-DWA).
+    """
+
+    def __init__(
+        self,
+        *,
+        n_v: int = 9,
+        n_w: int = 21,
+        horizon: float = 2.0,
+        rollout_dt: float = 0.1,
+        weights: Mapping[str, float] | None = None,
+        normalisation: str = "minmax",
+        smoothing: bool = False,
+        c_max: float = 1.5,
+        angular_admissibility: bool = True,
+        prefer_collision_free: bool = True,
+        reaction: bool = True,
+        stall_time: float = 2.0,
+        inflation: float = 0.05,
+        n_circles: int = 3,
+        dynamic_inflation: float = 0.05,
+        heading_margin: float = 0.5,
+        lookahead: float = 1.5,
+        heading_carrot: bool = False,
+        field_resolution: float = 0.05,
+        weight_adapter: WeightAdapter | None = None,
+    ) -> None:
+        if n_v < 1 or n_w < 1:
+            raise ConfigError(f"n_v and n_w must be >= 1, got {n_v}, {n_w}")
+        if not (horizon > 0 and rollout_dt > 0 and rollout_dt <= horizon):
+            raise ConfigError(f"need 0 < rollout_dt <= horizon, got {rollout_dt}, {horizon}")
+        if normalisation not in ("minmax", "sum"):
+            raise ConfigError(f"normalisation must be 'minmax' or 'sum', got {normalisation!r}")
+        w = dict(NOMINAL_WEIGHTS if weights is None else weights)
+        if not w or any(not (val >= 0 and math.isfinite(val)) for val in w.values()):
+            raise ConfigError(f"critic weights must be finite and >= 0, got {w}")
+        total = sum(w.values())
+        if total <= 0:
+            raise ConfigError(f"critic weights must not all be zero, got {w}")
+        self.weights = {k: v / total for k, v in w.items()}
+        self.critics = {name: make_critic(name) for name in self.weights}
+        self.n_v, self.n_w = int(n_v), int(n_w)
+        self.t = np.arange(1, round(horizon / rollout_dt) + 1) * rollout_dt
+        self.normalisation = normalisation
+        self.smoothing = smoothing
+        self.c_max = c_max
+        self.angular_admissibility = angular_admissibility
+        self.prefer_collision_free = prefer_collision_free
+        self.reaction = reaction
+        self.stall_time = stall_time
+        self.inflation, self.n_circles = inflation, n_circles
+        self.dynamic_inflation = dynamic_inflation
+        self.heading_margin = heading_margin
+        self.lookahead = lookahead
+        self.heading_carrot = heading_carrot
+        self.field_resolution = field_resolution
+        self.weight_adapter = weight_adapter
+        self.limits = DriveLimits()
+        self.dt = 0.1
+        self.footprint = Footprint(inflation=inflation, n_circles=n_circles)
+        self.field: Any = None
+        self.goal_tolerance = 0.3
+        self._stall = 0.0
+        self.last: Decision | None = None
+
+    def reset(self, context: EpisodeContext) -> None:
+        """Takes the robot model and the floor plan of a new episode (field built once)."""
+        self.limits = context.robot.limits
+        self.dt = float(context.dt)
+        self.goal_tolerance = float(context.goal_tolerance)
+        self.footprint = Footprint(
+            context.robot.length, context.robot.width, self.inflation, self.n_circles
+        )
+        self.field = static_distance_field(context.layout.grid, self.field_resolution)
+        self._stall = 0.0
+        self.last = None
+        if self.weight_adapter is not None:
+            self.weight_adapter.reset(context)
+
+    # ------------------------------------------------------------------ eqs 14, 16
+    def window(self, v_c: float, w_c: float) -> tuple[float, float, float, float]:
+        """U_S ∩ U_d (eqs 14, 16) as (v_lo, v_hi, w_lo, w_hi)."""
+        lim, dt = self.limits, self.dt
+        # clipping both ends into U_S keeps v_lo <= v_hi even when the measured speed is
+        # slightly outside the limits.
+        v_hi = min(max(v_c + lim.a_lin * dt, lim.v_min), lim.v_max)
+        v_lo = min(max(v_c - lim.a_brake * dt, lim.v_min), lim.v_max)
+        w_hi = min(max(w_c + lim.alpha * dt, -lim.w_max), lim.w_max)
+        w_lo = min(max(w_c - lim.alpha * dt, -lim.w_max), lim.w_max)
+        return v_lo, v_hi, w_lo, w_hi
+
+    def sample(self, v_c: float, w_c: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The n_v × n_ω candidate grid, flattened row-major (u major)."""
+        v_lo, v_hi, w_lo, w_hi = self.window(v_c, w_c)
+        vs = np.linspace(v_lo, v_hi, self.n_v) if self.n_v > 1 else np.array([v_hi])
+        ws = np.linspace(w_lo, w_hi, self.n_w) if self.n_w > 1 else np.array([w_c])
+        if self.n_w > 1 and w_lo < 0.0 < w_hi:  # keep an exactly straight candidate
+            ws[np.argmin(np.abs(ws))] = 0.0
+        vv, ww = np.meshgrid(vs, ws, indexing="ij")
+        return vv.ravel(), ww.ravel()
+
+    def evaluate(
+        self, pose: Sequence[float], v: NDArray[np.float64], w: NDArray[np.float64], scan: Scan
+    ) -> Rollouts:
+        """Rolls out candidates and computes their clearance, t_hit and d_free (eq 15)."""
+        if self.field is None:
+            raise RuntimeError("call reset(context) before using the controller")
+        x, y, th = rollout(pose, v, w, self.t)
+        clear = footprint_clearance(
+            x, y, th, self.footprint, self.field, scan.dynamic_points, self.dynamic_inflation
+        )
+        # Already in contact (pushed, or a worker walked into us): a candidate only "hits" when
+        # it goes deeper than now, so that motions that free the robot stay admissible.
+        c0 = float(
+            footprint_clearance(
+                np.array([float(pose[0])]),
+                np.array([float(pose[1])]),
+                np.array([float(pose[2])]),
+                self.footprint,
+                self.field,
+                scan.dynamic_points,
+                self.dynamic_inflation,
+            )[0]
+        )
+        hit = clear <= min(0.0, c0 - 0.01)
+        any_hit = hit.any(axis=1)
+        t_hit = np.where(any_hit, self.t[np.argmax(hit, axis=1)], np.inf)
+        d_free = np.where(any_hit, np.abs(v) * np.where(any_hit, t_hit, 0.0), np.inf)
+        start = (float(pose[0]), float(pose[1]), float(pose[2]))
+        return Rollouts(v, w, self.t, x, y, th, start, clear, clear.min(axis=1), t_hit, d_free)
+
+    def admissible(self, r: Rollouts) -> NDArray[np.bool_]:
+        """U_a (eq 15 corrected, with one control period of reaction).
+
+        u ≤ √(2·a_brake·d_free) lets a slow candidate creep into an obstacle: at 0.1 m/s a contact
+        0.01 m ahead still passes. The next decision (and so the first braking command) comes one
+        control period later, so the check is u·Δt + u²/(2·a_brake) ≤ d_free, i.e.
+        u ≤ √(2·a_brake·(d_free − u·Δt)); optionally |ω| ≤ √(2·α·φ_free).
+        """
+        u = np.abs(r.v)
+        reaction = self.dt if self.reaction else 0.0
+        reach = u * reaction + u * u / (2.0 * self.limits.a_brake)
+        ok = (reach <= r.d_free + 1e-9) | ~np.isfinite(r.d_free)
+        if self.angular_admissibility:
+            finite = np.isfinite(r.t_hit)
+            phi_free = np.where(finite, np.abs(r.w) * np.where(finite, r.t_hit, 0.0), np.inf)
+            ok &= np.abs(r.w) <= np.sqrt(2.0 * self.limits.alpha * phi_free) + 1e-9
+        return ok
+
+    # ------------------------------------------------------------------ decision
+    def compute(
+        self,
+        pose: Sequence[float],
+        velocity: Sequence[float],
+        target: Sequence[float],
+        scan: Scan,
+        *,
+        goal: Sequence[float] | None = None,
+        path: NDArray[np.float64] | None = None,
+        speed_cap: float | None = None,
+    ) -> Decision:
+        """One DWA decision (eqs 14-18).
+
+        Args:
+            pose: robot pose (x, y, theta), world.
+            velocity: measured (u_c, ω_c).
+            target: heading target (look-ahead point), world.
+            scan: the processed lidar scan.
+            goal: the final goal when ``target`` is the goal itself (the robot slows down).
+            path: local global-path points (heading carrot, optional path critic).
+            speed_cap: speed the velocity term rewards at most (goal and corners ahead), m/s.
+
+        Returns:
+            The :class:`Decision`.
+        """
+        v_c, w_c = float(velocity[0]), float(velocity[1])
+        v, w = self.sample(v_c, w_c)
+        r = self.evaluate(pose, v, w, scan)
+        ctx = CriticContext(
+            np.asarray(target, dtype=np.float64),
+            self.limits,
+            self.c_max,
+            None if goal is None else np.asarray(goal, dtype=np.float64),
+            self.goal_tolerance,
+            path,
+            self.heading_margin,
+            self.lookahead,
+            speed_cap,
+            self.heading_carrot,
+        )
+        scores = {name: c.score(r, ctx) for name, c in self.critics.items()}
+        ok = self.admissible(r)
+        for s in scores.values():
+            ok &= np.isfinite(s)
+        if self.prefer_collision_free:
+            free = ok & ~np.isfinite(r.t_hit)
+            if free.any():
+                ok = free
+        weights = dict(self.weights)
+        if self.weight_adapter is not None:
+            adapted, extra = self.weight_adapter.update(
+                scan=scan, rollouts=r, admissible=ok.copy(), scores=scores, weights=weights
+            )
+            weights = adapted
+            if extra is not None and (ok & extra).any():
+                ok &= extra
+        n_ok = int(ok.sum())
+        if n_ok == 0:
+            return self._recover(pose, v_c, w_c, target, r, weights)
+        norm = {k: normalise(s, ok, self.normalisation) for k, s in scores.items()}
+        g = sum(weights.get(k, 0.0) * norm[k] for k in norm)
+        g = np.asarray(g, dtype=np.float64)
+        if self.smoothing:
+            g = self._smooth(g, ok)
+        g = np.where(ok, g, -np.inf)
+        best = int(np.argmax(g))
+        vb, wb = float(v[best]), float(w[best])
+        # stalled: not moving although not at rest by choice (pushing, or choosing to stand)
+        stopped = abs(v_c) < 0.05 and abs(w_c) < 0.1 and (vb < 0.02 or abs(v_c) < 0.5 * vb)
+        self._stall = self._stall + self.dt if stopped else 0.0
+        if self._stall > self.stall_time:
+            return self._rotate(pose, w_c, target, r, weights, n_ok)
+        traj = np.vstack([[r.start[0], r.start[1]], np.stack([r.x[best], r.y[best]], axis=1)])
+        breakdown = {k: (float(scores[k][best]), float(norm[k][best])) for k in scores}
+        self.last = Decision(vb, wb, traj, len(r), n_ok, weights, breakdown)
+        return self.last
+
+    def _smooth(self, g: NDArray[np.float64], ok: NDArray[np.bool_]) -> NDArray[np.float64]:
+        """3 × 3 box mean of G over admissible neighbours on the (u, ω) grid (eq 18's σ)."""
+        gg = np.where(ok, g, 0.0).reshape(self.n_v, self.n_w)
+        cnt = ok.astype(np.float64).reshape(self.n_v, self.n_w)
+        pg, pc = np.pad(gg, 1), np.pad(cnt, 1)
+        sg = sum(pg[i : i + self.n_v, j : j + self.n_w] for i in range(3) for j in range(3))
+        sc = sum(pc[i : i + self.n_v, j : j + self.n_w] for i in range(3) for j in range(3))
+        return (sg / np.maximum(sc, 1.0)).ravel()
+
+    def _recover(
+        self,
+        pose: Sequence[float],
+        v_c: float,
+        w_c: float,
+        target: Sequence[float],
+        r: Rollouts,
+        weights: dict[str, float],
+    ) -> Decision:
+        """U = ∅ (eq 17): brake at a_brake along the current arc; rotate in place after a stall.
+
+        Braking keeps the curvature ω/u of the current motion (ω scales with u), because eq (15)
+        guarantees a stop within d_free only along the arc; ω = 0 would leave the arc that was
+        checked.
+        """
+        self._stall += self.dt
+        if self._stall > self.stall_time:
+            return self._rotate(pose, w_c, target, r, weights, 0)
+        vb = max(self.limits.v_min, v_c - self.limits.a_brake * self.dt)
+        wb = w_c * vb / v_c if v_c > 0.05 else 0.0
+        wb = min(max(wb, w_c - self.limits.alpha * self.dt), w_c + self.limits.alpha * self.dt)
+        self.last = Decision(vb, wb, self._arc(pose, vb, wb), len(r), 0, weights, {}, "brake")
+        return self.last
+
+    def _rotate(
+        self,
+        pose: Sequence[float],
+        w_c: float,
+        target: Sequence[float],
+        r: Rollouts,
+        weights: dict[str, float],
+        n_ok: int,
+    ) -> Decision:
+        bearing = math.atan2(target[1] - pose[1], target[0] - pose[0]) - pose[2]
+        sign = 1.0 if math.remainder(bearing, 2 * math.pi) >= 0 else -1.0
+        wb = sign * min(self.limits.w_max, abs(w_c) + self.limits.alpha * self.dt)
+        self.last = Decision(0.0, wb, self._arc(pose, 0.0, wb), len(r), n_ok, weights, {}, "rotate")
+        return self.last
+
+    def _arc(self, pose: Sequence[float], v: float, w: float) -> NDArray[np.float64]:
+        x, y, _ = rollout(pose, np.array([v]), np.array([w]), self.t)
+        return np.vstack([[pose[0], pose[1]], np.stack([x[0], y[0]], axis=1)])

@@ -1,0 +1,325 @@
+"""Lidar scan processing for the local planners (ALGORITHMS §3.1, eq 19 inputs).
+
+A planner sees only its own pose, the static floor plan and its lidar ranges. This module turns
+one scan into what the local controllers need:
+
+1. world-frame obstacle points (max-range rays dropped);
+2. a static/dynamic split: a hit whose static clearance (the floor plan's distance field) is about
+   zero lies on a shelf or wall, anything else is a robot, worker or cart;
+3. obstacles as clusters of consecutive hits (a new cluster where the range jumps by more than
+   0.3 m), each with the range ``D_i`` and bearing ``θ_i`` of its nearest point (eq 19), and an
+   identity that persists across steps: the connected-component id of the shelf block for static
+   clusters (from the floor plan only) and a quantised world position for dynamic ones.
+
+:func:`synthetic_scan` is a reference ray caster (grid + circles) used by tests and benchmarks
+while no simulator is attached; planners never call it.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import ndimage
+
+from acodwa_env.errors import ConfigError
+from acodwa_env.grid import DistanceField, OccupancyGrid
+
+_FIELD_CACHE: weakref.WeakKeyDictionary[OccupancyGrid, dict[float, DistanceField]] = (
+    weakref.WeakKeyDictionary()
+)
+_LABEL_CACHE: weakref.WeakKeyDictionary[OccupancyGrid, NDArray[np.int32]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def static_distance_field(grid: OccupancyGrid, resolution: float = 0.05) -> DistanceField:
+    """The floor plan's clearance field, built once per grid object and then reused.
+
+    Several robots of one episode share the layout; the cache is keyed weakly by the grid object,
+    so it never outlives the layout and holds no configuration.
+
+    Args:
+        grid: the static occupancy grid.
+        resolution: field sample spacing in metres.
+
+    Returns:
+        The cached :class:`acodwa_env.grid.DistanceField`.
+    """
+    per_grid = _FIELD_CACHE.setdefault(grid, {})
+    if resolution not in per_grid:
+        per_grid[resolution] = grid.distance_field(resolution)
+    return per_grid[resolution]
+
+
+def shelf_block_labels(grid: OccupancyGrid) -> NDArray[np.int32]:
+    """Connected components (8-connected) of the occupied cells: one id per shelf block.
+
+    Args:
+        grid: the static occupancy grid.
+
+    Returns:
+        int32 array (height, width): 0 on free cells, 1..n on occupied cells.
+    """
+    if grid not in _LABEL_CACHE:
+        labels, _ = ndimage.label(grid.occupied, structure=np.ones((3, 3), dtype=bool))
+        _LABEL_CACHE[grid] = labels.astype(np.int32)
+    return _LABEL_CACHE[grid]
+
+
+@dataclass(frozen=True)
+class Scan:
+    """One processed lidar scan.
+
+    Attributes:
+        pose: robot pose (x, y, theta) the scan was taken from.
+        ranges: (n_rays,) measured ranges, metres.
+        angles: (n_rays,) ray angles in the robot frame, rad.
+        hit: (n_rays,) True where the ray hit something (range < max_range - margin).
+        points: (n_hits, 2) world-frame hit points.
+        static: (n_hits,) True where the point lies on the static map.
+        dynamic_points: (n_dyn, 2) world-frame points that are not on the static map.
+    """
+
+    pose: tuple[float, float, float]
+    ranges: NDArray[np.float64]
+    angles: NDArray[np.float64]
+    hit: NDArray[np.bool_]
+    points: NDArray[np.float64]
+    static: NDArray[np.bool_]
+    dynamic_points: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A cluster of consecutive lidar hits (one obstacle of eq 19).
+
+    Attributes:
+        distance: D_i, range to the nearest point of the cluster, metres.
+        bearing: θ_i, robot-frame bearing of that point, rad.
+        point: world position of the nearest point, metres.
+        static: whether the cluster lies on the static map.
+        identity: persistent key (``("shelf", id)``, ``("wall", 0)`` or ``("dyn", qx, qy)``).
+        rays: indices of the rays in the cluster.
+    """
+
+    distance: float
+    bearing: float
+    point: NDArray[np.float64]
+    static: bool
+    identity: tuple[object, ...]
+    rays: NDArray[np.int64]
+
+
+def process_scan(
+    ranges: ArrayLike,
+    angles: ArrayLike,
+    pose: ArrayLike,
+    max_range: float,
+    field: DistanceField,
+    *,
+    static_tolerance: float = 0.15,
+    range_margin: float = 1e-3,
+) -> Scan:
+    """Projects a scan into the world and splits static from dynamic hits.
+
+    Args:
+        ranges: (n_rays,) ranges in metres.
+        angles: (n_rays,) robot-frame ray angles, rad.
+        pose: robot pose (x, y, theta).
+        max_range: the lidar's maximum range; rays at it (minus ``range_margin``) are dropped.
+        field: static clearance field of the floor plan.
+        static_tolerance: a hit whose static clearance is below this lies on the map, metres.
+        range_margin: rays within this of ``max_range`` count as "no return", metres.
+
+    Returns:
+        The processed :class:`Scan`.
+
+    Raises:
+        ValueError: on mismatched shapes or non-finite ranges.
+    """
+    r = np.asarray(ranges, dtype=np.float64).reshape(-1)
+    a = np.asarray(angles, dtype=np.float64).reshape(-1)
+    if r.shape != a.shape:
+        raise ValueError(
+            f"lidar has {r.size} ranges but {a.size} ray angles; pass context.ray_angles"
+        )
+    if not np.all(np.isfinite(r)):
+        raise ValueError("lidar ranges contain NaN or inf; clean the observation first")
+    x, y, th = (float(v) for v in np.asarray(pose, dtype=np.float64).reshape(3))
+    hit = r < max_range - range_margin
+    wa = th + a[hit]
+    pts = np.stack([x + r[hit] * np.cos(wa), y + r[hit] * np.sin(wa)], axis=1)
+    static = field.query(pts[:, 0], pts[:, 1]) < static_tolerance
+    return Scan((x, y, th), r, a, hit, pts, static, pts[~static])
+
+
+def _identity(
+    point: NDArray[np.float64], direction: float, static: bool, grid: OccupancyGrid, q: float
+) -> tuple[object, ...]:
+    if not static:
+        return ("dyn", round(point[0] / q), round(point[1] / q))
+    # Step a little along the ray into the obstacle to find the block the hit belongs to.
+    probe = point + 0.5 * grid.resolution * np.array([math.cos(direction), math.sin(direction)])
+    cell = grid.world_to_cell(float(probe[0]), float(probe[1]))
+    if not grid.in_bounds(cell):
+        return ("wall", 0)
+    label = int(shelf_block_labels(grid)[cell[1], cell[0]])
+    if label == 0:  # grazing hit: take the nearest occupied neighbour's block
+        cx, cy = cell
+        lab = shelf_block_labels(grid)
+        win = lab[max(cy - 1, 0) : cy + 2, max(cx - 1, 0) : cx + 2]
+        nz = win[win > 0]
+        return ("shelf", int(nz[0])) if nz.size else ("wall", 0)
+    return ("shelf", label)
+
+
+def cluster_obstacles(
+    scan: Scan,
+    grid: OccupancyGrid,
+    *,
+    jump: float = 0.3,
+    sensing_range: float = 3.0,
+    fov: float = math.pi,
+    dynamic_quantum: float = 1.0,
+    merge_same_block: bool = True,
+) -> list[Obstacle]:
+    """Clusters consecutive hits into obstacles (ALGORITHMS §3.1, inputs of eq 19).
+
+    Rays are taken in angle order inside ``±fov/2`` and ``sensing_range``. A new cluster starts at
+    a ray without a return, where the range jumps by more than ``jump``, or where the hit changes
+    between static and dynamic. With a coarse lidar a shelf face seen at grazing incidence jumps
+    by more than 0.3 m between rays; consecutive static clusters on the same shelf block are then
+    merged again (``merge_same_block``) because the floor plan says they are one obstacle.
+    A full 360° scan whose first and last clusters touch is closed into a ring.
+
+    Args:
+        scan: the processed scan.
+        grid: the static floor plan (for shelf-block identities).
+        jump: range discontinuity that separates two obstacles, metres.
+        sensing_range: hits farther than this are ignored, metres.
+        fov: angular window centred on the heading, rad.
+        dynamic_quantum: grid step of the quantised position used as a dynamic identity, metres.
+        merge_same_block: merge adjacent static clusters of the same shelf block.
+
+    Returns:
+        The obstacles ordered by bearing (counter-clockwise from ``-fov/2``).
+    """
+    if jump <= 0 or sensing_range <= 0 or fov <= 0:
+        raise ConfigError(
+            f"jump, sensing_range and fov must be > 0, got {jump}, {sensing_range}, {fov}"
+        )
+    ang = np.asarray(scan.angles)
+    wrapped = (ang + math.pi) % (2 * math.pi) - math.pi
+    order = np.argsort(wrapped, kind="stable")
+    inside = np.abs(wrapped[order]) <= 0.5 * fov + 1e-9
+    order = order[inside]
+    rng = scan.ranges[order]
+    ok = scan.hit[order] & (rng <= sensing_range)
+    # index of each ray's point in scan.points (only for hits)
+    point_idx = np.cumsum(scan.hit) - 1
+    stat = np.zeros(order.size, dtype=bool)
+    stat[ok] = scan.static[point_idx[order[ok]]]
+
+    groups: list[list[int]] = []
+    current: list[int] = []
+    for k in range(order.size):
+        if not ok[k]:
+            if current:
+                groups.append(current)
+            current = []
+            continue
+        if current and (abs(rng[k] - rng[current[-1]]) > jump or stat[k] != stat[current[-1]]):
+            groups.append(current)
+            current = []
+        current.append(k)
+    if current:
+        groups.append(current)
+    full_ring = fov >= 2 * math.pi - 1e-6 and order.size == scan.ranges.size
+    if full_ring and len(groups) > 1 and groups[0][0] == 0 and groups[-1][-1] == order.size - 1:
+        a, b = groups[-1][-1], groups[0][0]
+        if abs(rng[a] - rng[b]) <= jump and stat[a] == stat[b]:
+            groups[0] = groups.pop() + groups[0]
+
+    th = scan.pose[2]
+    obstacles: list[Obstacle] = []
+    for g in groups:
+        gi = np.asarray(g)
+        k = int(gi[np.argmin(rng[gi])])
+        ray = int(order[k])
+        d = float(scan.ranges[ray])
+        bearing = float(wrapped[ray])
+        p = scan.points[point_idx[ray]]
+        ident = _identity(p, th + bearing, bool(stat[k]), grid, dynamic_quantum)
+        if (
+            merge_same_block
+            and obstacles
+            and obstacles[-1].static
+            and stat[k]
+            and obstacles[-1].identity == ident
+            and ident[0] == "shelf"
+        ):
+            prev = obstacles.pop()
+            rays = np.concatenate([prev.rays, order[gi]])
+            if prev.distance <= d:
+                obstacles.append(
+                    Obstacle(prev.distance, prev.bearing, prev.point, True, ident, rays)
+                )
+                continue
+            obstacles.append(Obstacle(d, bearing, p, True, ident, rays))
+            continue
+        obstacles.append(Obstacle(d, bearing, p, bool(stat[k]), ident, order[gi]))
+    return obstacles
+
+
+def synthetic_scan(
+    grid: OccupancyGrid,
+    pose: ArrayLike,
+    angles: ArrayLike,
+    max_range: float,
+    circles: ArrayLike | None = None,
+    *,
+    step: float = 0.01,
+) -> NDArray[np.float64]:
+    """Reference lidar for tests and benchmarks: rays against grid cells and circles.
+
+    Grid cells are marched at ``step`` (accuracy ±step; the map boundary counts as a wall) and
+    circles ``(cx, cy, radius)`` are intersected analytically. Planners never call this.
+
+    Args:
+        grid: the occupancy grid.
+        pose: sensor pose (x, y, theta).
+        angles: robot-frame ray angles, rad.
+        max_range: maximum range, metres.
+        circles: optional (n, 3) array of circular obstacles.
+        step: marching step, metres.
+
+    Returns:
+        (n_rays,) ranges clipped to ``max_range``.
+    """
+    x, y, th = (float(v) for v in np.asarray(pose, dtype=np.float64).reshape(3))
+    a = th + np.asarray(angles, dtype=np.float64)
+    s = np.arange(step, max_range + step, step)
+    px = x + np.cos(a)[:, None] * s[None, :]
+    py = y + np.sin(a)[:, None] * s[None, :]
+    ox, oy = grid.origin
+    ix = np.floor((px - ox) / grid.resolution).astype(np.int64)
+    iy = np.floor((py - oy) / grid.resolution).astype(np.int64)
+    inside = (ix >= 0) & (ix < grid.width) & (iy >= 0) & (iy < grid.height)
+    blocked = ~inside
+    blocked[inside] = grid.occupied[iy[inside], ix[inside]]
+    first = np.where(blocked.any(axis=1), blocked.argmax(axis=1), s.size)
+    out = np.where(first < s.size, s[np.minimum(first, s.size - 1)] - 0.5 * step, max_range)
+    if circles is not None:
+        c = np.asarray(circles, dtype=np.float64).reshape(-1, 3)
+        dx, dy = np.cos(a)[:, None], np.sin(a)[:, None]
+        fx, fy = x - c[None, :, 0], y - c[None, :, 1]
+        b = fx * dx + fy * dy
+        disc = b**2 - (fx**2 + fy**2 - c[None, :, 2] ** 2)
+        t = -b - np.sqrt(np.maximum(disc, 0.0))
+        t = np.where((disc >= 0) & (t >= 0), t, np.inf)
+        out = np.minimum(out, t.min(axis=1))
+    return np.minimum(out, max_range)

@@ -1,0 +1,365 @@
+"""Scripted navigation policies: a global planner composed with a local controller (DESIGN §1.4).
+
+``NavigationPolicy(global_planner, local_controller)`` implements
+:class:`acodwa_env.policy.Policy`. It uses only what a real robot has: the floor plan
+(``context.layout``), its own pose (``obs["pose"]``), its goal (``obs["goal"]``, robot frame) and
+its lidar (``obs["lidar"]``):
+
+- ``reset`` plans on ``context.layout.grid`` inflated by half the robot width (a no-op on 1 m
+  cells, where aisle cell centres are 0.5 m from shelves) from the start cell to the goal cell
+  with a ``np.random.Generator`` seeded by ``seed``;
+- ``act`` recovers the world goal from the pose and the robot-frame goal and replans when it moves
+  (handling mode), picks the look-ahead target 1.5 m along the path (the final goal when the path
+  is shorter), runs the local controller, and replans with the cells of dynamic lidar points marked
+  blocked when the robot has been blocked (stopped by the tracker, DWA in recovery, or standing
+  still away from the goal) for more than 3 s;
+- without a global planner (plain DWA) the target is the final goal.
+
+Fallbacks: an unreachable goal raises :class:`acodwa_env.errors.PlanningError` at ``reset``
+(``on_unreachable="raise"``) or, with ``on_unreachable="straight"``, a straight line to the goal
+is used; a failed replan keeps the previous path.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from acodwa_env.errors import ConfigError, PlanningError
+from acodwa_env.grid import Cell, OccupancyGrid
+from acodwa_env.kinematics import DriveLimits, encode_action
+from acodwa_env.policy import EpisodeContext
+from baselines.global_planners.base import GlobalPlanner, PlanResult
+from baselines.local_controllers.aco_weights import GapPheromoneWeights
+from baselines.local_controllers.dwa import Decision
+from baselines.local_controllers.scan import Scan, process_scan, static_distance_field
+
+
+class LocalController(Protocol):
+    """A local controller: the DWA or the pure-pursuit tracker."""
+
+    def reset(self, context: EpisodeContext) -> None:
+        """Takes the robot model and floor plan of a new episode."""
+        ...
+
+    def compute(
+        self,
+        pose: Sequence[float],
+        velocity: Sequence[float],
+        target: Sequence[float],
+        scan: Scan,
+        *,
+        goal: Sequence[float] | None = None,
+        path: NDArray[np.float64] | None = None,
+    ) -> Decision:
+        """One decision."""
+        ...
+
+
+def convergence_iteration(trace: NDArray[np.float64]) -> int | None:
+    """First (1-based) iteration at which the best-so-far cost reaches its final value (§4.7)."""
+    t = np.asarray(trace, dtype=np.float64)
+    finite = np.isfinite(t)
+    if not finite.any():
+        return None
+    final = t[finite][-1]
+    return int(np.argmax(finite & (t <= final + 1e-9))) + 1
+
+
+def speed_cap(
+    position: NDArray[np.float64],
+    goal: NDArray[np.float64],
+    path: NDArray[np.float64] | None,
+    limits: DriveLimits,
+    goal_tolerance: float,
+    corner_speed: float = 0.8,
+) -> float:
+    """Highest speed from which the robot can still slow down for the goal and the turns ahead.
+
+    The goal asks for √(2·a_brake·max(d_goal − tol/2, 0)); a path vertex at distance d that turns
+    by Δψ ≥ 30° asks for √(v_c² + 2·a_brake·d) with v_c = corner_speed·(π/2)/|Δψ| (0.8 m/s at
+    90°). Not part of the paper: a DWA with min-max normalised velocity never slows down by itself.
+
+    Returns:
+        The cap in m/s (at most v_max).
+    """
+    a = limits.a_brake
+    cap = math.sqrt(2 * a * max(float(np.hypot(*(goal - position))) - 0.5 * goal_tolerance, 0))
+    if path is not None and len(path) >= 3:
+        seg = np.diff(path, axis=0)
+        length = np.hypot(seg[:, 0], seg[:, 1])
+        heading = np.arctan2(seg[:, 1], seg[:, 0])
+        turn = np.abs((np.diff(heading) + np.pi) % (2 * np.pi) - np.pi)
+        dist = np.cumsum(length)[:-1]
+        sharp = (turn >= math.radians(30)) & (length[:-1] > 1e-6)
+        if sharp.any():
+            v_c = np.minimum(corner_speed * (math.pi / 2) / turn[sharp], limits.v_max)
+            cap = min(cap, float(np.sqrt(v_c**2 + 2 * a * dist[sharp]).min()))
+    return min(cap, limits.v_max)
+
+
+def _nearest_free(grid: OccupancyGrid, cell: Cell) -> Cell:
+    """The free cell nearest to ``cell`` (itself if free)."""
+    if grid.is_free(cell):
+        return cell
+    free = grid.free_cells()
+    if free.size == 0:
+        raise PlanningError("the inflated grid has no free cell; reduce the inflation")
+    d = np.hypot(free[:, 0] - cell[0], free[:, 1] - cell[1])
+    k = int(np.argmin(d))
+    return int(free[k, 0]), int(free[k, 1])
+
+
+class NavigationPolicy:
+    """Global planner + local controller (ACO-DWA, ACO, GA, DWA, A*-DWA).
+
+    Args:
+        global_planner: a :class:`~baselines.global_planners.base.GlobalPlanner`, or None for
+            plain DWA (heading target = final goal).
+        local_controller: the DWA controller or the pure-pursuit tracker.
+        name: policy name for stats.
+        lookahead: distance of the target along the path, m.
+        replan_block_time: blocked time that triggers a global replan, s.
+        goal_change_tolerance: goal displacement that counts as a new goal, m.
+        inflate: inflate the grid by half the robot width before planning.
+        block_radius: dynamic lidar points closer than this are marked blocked on replanning, m.
+        on_unreachable: ``"raise"`` (PlanningError at reset) or ``"straight"``.
+        local_path_length: path length handed to the local controller (critics), m.
+        corner_speed: speed at a 90° turn of the path, m/s (see :func:`speed_cap`).
+    """
+
+    def __init__(
+        self,
+        global_planner: GlobalPlanner | None,
+        local_controller: LocalController,
+        *,
+        name: str = "navigation",
+        lookahead: float = 1.5,
+        replan_block_time: float = 3.0,
+        goal_change_tolerance: float = 0.5,
+        inflate: bool = True,
+        block_radius: float = 3.0,
+        on_unreachable: str = "raise",
+        local_path_length: float = 8.0,
+        corner_speed: float = 0.8,
+    ) -> None:
+        if lookahead <= 0 or replan_block_time <= 0:
+            raise ConfigError(f"lookahead and replan_block_time must be > 0, got {lookahead}")
+        if on_unreachable not in ("raise", "straight"):
+            raise ConfigError(
+                f"on_unreachable must be 'raise' or 'straight', got {on_unreachable!r}"
+            )
+        self.global_planner = global_planner
+        self.local = local_controller
+        self.name = name
+        self.lookahead = lookahead
+        self.replan_block_time = replan_block_time
+        self.goal_change_tolerance = goal_change_tolerance
+        self.inflate = inflate
+        self.block_radius = block_radius
+        self.local_path_length = local_path_length
+        self.corner_speed = corner_speed
+        self.on_unreachable = on_unreachable
+        self.context: EpisodeContext | None = None
+        self._rng = np.random.default_rng()
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, context: EpisodeContext, *, seed: int | None = None) -> None:
+        """Plans globally from the start to the first goal and resets the local controller.
+
+        Raises:
+            PlanningError: if the goal cannot be reached and ``on_unreachable == "raise"``.
+        """
+        self.context = context
+        self._rng = np.random.default_rng(seed)
+        grid = context.layout.grid
+        self.grid = grid.inflated(0.5 * context.robot.width) if self.inflate else grid
+        self.field = static_distance_field(grid)
+        self.local.reset(context)
+        self.goal = np.asarray(context.goal, dtype=np.float64)
+        self.plans: list[dict[str, Any]] = []
+        self.local_times: list[float] = []
+        self.decision: Decision | None = None
+        self._blocked = 0.0
+        self._time = 0.0
+        self.path: NDArray[np.float64] | None = None
+        self._plan(np.asarray(context.start[:2], dtype=np.float64), reason="reset")
+
+    def _plan(
+        self,
+        position: NDArray[np.float64],
+        *,
+        reason: str,
+        blocked: NDArray[np.float64] | None = None,
+    ) -> None:
+        self._seg = 0
+        if self.global_planner is None:
+            self.path = None
+            return
+        grid = self.grid
+        start = _nearest_free(grid, grid.world_to_cell(*position))
+        goal = _nearest_free(grid, grid.world_to_cell(*self.goal))
+        if blocked is not None and blocked.size:
+            occ = grid.occupied.copy()
+            for x, y in blocked:
+                c = grid.world_to_cell(float(x), float(y))
+                if grid.in_bounds(c) and c not in (start, goal):
+                    occ[c[1], c[0]] = True
+            grid = OccupancyGrid(occ, grid.resolution, grid.origin)
+        try:
+            result = self.global_planner.plan(grid, start, goal, self._rng)
+        except PlanningError as exc:
+            if reason == "replan" and self.path is not None:
+                return  # keep the previous path
+            if self.on_unreachable == "raise":
+                raise PlanningError(
+                    f"{self.name}: no global path from {tuple(position)} (cell {start}) to goal "
+                    f"{tuple(self.goal)} (cell {goal}) on layout {self.context.layout.name!r}: "
+                    f"{exc}; choose a reachable goal or set on_unreachable='straight'"
+                ) from exc
+            self.path = np.stack([position, self.goal])
+            self.plans.append({"reason": reason, "fallback": "straight"})
+            return
+        pts = np.asarray(result.points, dtype=np.float64).copy()
+        pts[-1] = self.goal  # the goal itself, not its cell centre
+        self.path = pts
+        self.plans.append(self._plan_stats(result, reason))
+
+    @staticmethod
+    def _plan_stats(r: PlanResult, reason: str) -> dict[str, Any]:
+        trace = np.asarray(r.trace, dtype=np.float64)
+        conv = r.info.get("convergence_iteration", convergence_iteration(trace))
+        return {
+            "reason": reason,
+            "cells": np.asarray(r.cells).tolist(),
+            "length": float(r.length),
+            "trace": trace.tolist(),
+            "mean_trace": np.asarray(r.mean_trace, dtype=np.float64).tolist(),
+            "iterations": int(r.iterations),
+            "wall_time": float(r.wall_time),
+            "convergence_iteration": conv,
+            "turns": r.info.get("turns"),
+        }
+
+    # ------------------------------------------------------------------ path following
+    def _target(self, p: NDArray[np.float64]) -> tuple[NDArray[np.float64], bool]:
+        """Look-ahead point along the path and whether it is the final goal."""
+        path = self.path
+        if path is None or len(path) < 2:
+            return self.goal, True
+        a, b = path[:-1], path[1:]
+        lo, hi = self._seg, min(self._seg + 8, len(a))
+        ab = b[lo:hi] - a[lo:hi]
+        t = np.clip(((p - a[lo:hi]) * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-12), 0, 1)
+        proj = a[lo:hi] + t[:, None] * ab
+        k = int(np.argmin(np.hypot(*(proj - p).T)))
+        self._seg = lo + k
+        remaining, point, seg = self.lookahead, proj[k], self._seg
+        while seg < len(a):
+            step = float(np.hypot(*(b[seg] - point)))
+            if step >= remaining:
+                return point + (b[seg] - point) * (remaining / max(step, 1e-12)), False
+            remaining -= step
+            point, seg = b[seg], seg + 1
+        return self.goal, True
+
+    def _local_path(self, pose: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """The path from the robot's projection over the next ``local_path_length`` metres."""
+        if self.path is None or len(self.path) < 2:
+            return None
+        a, b = self.path[self._seg], self.path[self._seg + 1]
+        ab = b - a
+        t = float(np.clip(np.dot(pose[:2] - a, ab) / max(np.dot(ab, ab), 1e-12), 0.0, 1.0))
+        pts = [a + t * ab]
+        total = 0.0
+        for q in self.path[self._seg + 1 :]:
+            total += float(np.hypot(*(q - pts[-1])))
+            pts.append(q)
+            if total > self.local_path_length:
+                break
+        return np.asarray(pts)
+
+    # ------------------------------------------------------------------ acting
+    def act(self, observation: Mapping[str, NDArray[np.float32]]) -> NDArray[np.float32]:
+        """Maps one observation to a normalised action (``encode_action(v, ω)``)."""
+        if self.context is None:
+            raise RuntimeError(f"{self.name}: call reset(context, seed=...) before act()")
+        ctx = self.context
+        pose = np.asarray(observation["pose"], dtype=np.float64)
+        vel = np.asarray(observation["velocity"], dtype=np.float64)
+        g = np.asarray(observation["goal"], dtype=np.float64)
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        goal = pose[:2] + np.array([c * g[0] - s * g[1], s * g[0] + c * g[1]])
+        t0 = time.perf_counter()
+        if np.hypot(*(goal - self.goal)) > self.goal_change_tolerance:
+            self.goal = goal
+            self._blocked = 0.0
+            self._plan(pose[:2], reason="new_goal")
+        scan = process_scan(observation["lidar"], ctx.ray_angles, pose, ctx.lidar.range, self.field)
+        target, final = self._target(pose[:2])
+        local_path = self._local_path(pose)
+        cap = speed_cap(
+            pose[:2], self.goal, local_path, ctx.robot.limits, ctx.goal_tolerance, self.corner_speed
+        )
+        if self.path is not None:  # regulated pursuit: slow down while the target is off-axis
+            alpha = math.atan2(target[1] - pose[1], target[0] - pose[0]) - pose[2]
+            cap = min(cap, max(ctx.robot.limits.v_max * math.cos(alpha), 0.0))
+        self.decision = self.local.compute(
+            pose,
+            vel,
+            target,
+            scan,
+            goal=self.goal if final else None,
+            path=local_path,
+            speed_cap=cap,
+        )
+        d = self.decision
+        far = np.hypot(*(self.goal - pose[:2])) > max(2 * ctx.goal_tolerance, 0.5)
+        still = abs(vel[0]) < 0.05 and d.v < 0.05 and abs(d.w) < 0.1
+        stuck = (d.recovery is not None or still) and far
+        self._blocked = self._blocked + ctx.dt if stuck else 0.0
+        if self._blocked > self.replan_block_time and self.global_planner is not None:
+            near = scan.dynamic_points
+            near = near[np.hypot(*(near - pose[:2]).T) < self.block_radius] if near.size else near
+            self._plan(pose[:2], reason="replan", blocked=near)
+            self._blocked = 0.0
+        self.local_times.append(time.perf_counter() - t0)
+        self._time += ctx.dt
+        return encode_action(d.v, d.w, ctx.robot.limits)
+
+    # ------------------------------------------------------------------ reporting
+    def stats(self) -> dict[str, Any]:
+        """Global plans (cells, length, trace, wall time, convergence) and local step times."""
+        times = np.asarray(self.local_times) * 1e3
+        first = self.plans[0] if getattr(self, "plans", None) else None
+        return {
+            "policy": self.name,
+            "global_plan": first,
+            "plans": list(getattr(self, "plans", [])),
+            "n_replans": max(len(getattr(self, "plans", [])) - 1, 0),
+            "local_times_ms": times.tolist(),
+            "local_time_mean_ms": float(times.mean()) if times.size else None,
+            "local_time_p95_ms": float(np.percentile(times, 95)) if times.size else None,
+        }
+
+    def overlay(self) -> dict[str, list[Any]]:
+        """Planned path, chosen local trajectory and, for ACO-DWA, gap pheromone markers."""
+        polylines: list[Any] = []
+        markers: list[Any] = []
+        if self.path is not None:
+            polylines.append((self.path.copy(), (40, 110, 255)))
+        if getattr(self, "decision", None) is not None:
+            polylines.append((self.decision.trajectory.copy(), (40, 200, 60)))
+        adapter = getattr(self.local, "weight_adapter", None)
+        if isinstance(adapter, GapPheromoneWeights):
+            for gap in adapter.gaps:
+                tau = adapter.pheromone.get(gap.key, adapter.tau0_g)
+                mid = 0.5 * (gap.a + gap.b)
+                red = (int(255 * tau), int(80 * (1 - tau)), int(255 * (1 - tau)))
+                markers.append((float(mid[0]), float(mid[1]), 0.1 + 0.2 * tau, red))
+        return {"polylines": polylines, "markers": markers}

@@ -1,0 +1,187 @@
+"""Policy factory: ``make_policy("aco_dwa")`` builds a policy from ``configs/planners/<name>.yaml``.
+
+A planner YAML has four sections, each validated (unknown keys raise
+:class:`acodwa_env.errors.ConfigError` naming the key)::
+
+    global_planner: {name: aco, params: {n_ants: 50, n_iterations: 800}}   # or null
+    local_controller: {name: dwa, params: {...}}                            # dwa | tracker
+    weights: {name: aco_gap, params: {...}}                                 # or null
+    navigation: {lookahead: 1.5, replan_block_time: 3.0}
+
+``policy: random`` (no other section) gives :class:`acodwa_env.policy.RandomPolicy`. Overrides use
+dotted keys: ``make_policy("aco_dwa", **{"local_controller.params.n_w": 15})`` or nested dicts.
+``"module:attr"`` names are resolved by import (Gymnasium's ``entry_point``): a class or factory
+called with the overrides.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from acodwa_env.config import deep_merge, parse_overrides
+from acodwa_env.errors import ConfigError
+from acodwa_env.policy import Policy, RandomPolicy
+from baselines.global_planners.base import make_global_planner
+from baselines.local_controllers.aco_weights import GapPheromoneWeights
+from baselines.local_controllers.dwa import DynamicWindowController
+from baselines.local_controllers.tracker import PurePursuitTracker
+from baselines.navigation_policy import NavigationPolicy
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs" / "planners"
+LOCAL_CONTROLLERS = {"dwa": DynamicWindowController, "tracker": PurePursuitTracker}
+WEIGHT_ADAPTERS = {"aco_gap": GapPheromoneWeights}
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class ComponentSpec(_Strict):
+    """A registered component and its constructor parameters."""
+
+    name: str = Field(description="registry key")
+    params: dict[str, Any] = Field(default_factory=dict, description="constructor parameters")
+
+
+class NavigationSpec(_Strict):
+    """Parameters of :class:`~baselines.navigation_policy.NavigationPolicy`."""
+
+    lookahead: float = Field(1.5, gt=0, description="target distance along the path, m")
+    replan_block_time: float = Field(3.0, gt=0, description="blocked time before replanning, s")
+    goal_change_tolerance: float = Field(0.5, gt=0, description="goal move that replans, m")
+    inflate: bool = Field(True, description="inflate the grid by half the robot width")
+    block_radius: float = Field(3.0, gt=0, description="dynamic points marked on replan, m")
+    on_unreachable: Literal["raise", "straight"] = Field("raise", description="fallback")
+
+
+class PlannerConfig(_Strict):
+    """A complete scripted policy."""
+
+    policy: Literal["navigation", "random"] = Field("navigation", description="policy kind")
+    description: str = Field("", description="what the policy is")
+    global_planner: ComponentSpec | None = Field(None, description="None: plain DWA")
+    local_controller: ComponentSpec | None = Field(None, description="dwa or tracker")
+    weights: ComponentSpec | None = Field(None, description="DWA weight adapter (ACO-DWA)")
+    navigation: NavigationSpec = Field(default_factory=NavigationSpec)
+
+
+def available_policies() -> list[str]:
+    """Names of the planner configs in ``configs/planners``."""
+    return sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
+
+
+def load_planner_config(name: str, overrides: dict[str, Any] | None = None) -> PlannerConfig:
+    """Loads and validates ``configs/planners/<name>.yaml`` (or a YAML path).
+
+    Raises:
+        ConfigError: for a missing file, invalid YAML, or an invalid/unknown key.
+    """
+    path = Path(name) if name.endswith((".yaml", ".yml")) else CONFIG_DIR / f"{name}.yaml"
+    if not path.exists():
+        raise ConfigError(
+            f"unknown policy {name!r}: no {path}; choose one of {available_policies()} "
+            "or a 'module:attr' entry point"
+        )
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path} is not valid YAML: {exc}") from exc
+    if overrides:
+        data = deep_merge(data, parse_overrides(overrides))
+    try:
+        return PlannerConfig.model_validate(data)
+    except ValidationError as exc:
+        lines = [f"invalid planner config {path}:"]
+        for err in exc.errors():
+            loc = ".".join(str(p) for p in err["loc"])
+            msg = "unknown key" if err["type"] == "extra_forbidden" else err["msg"]
+            lines.append(f"  {loc}: {msg}; got {err.get('input')!r}")
+        raise ConfigError("\n".join(lines)) from None
+
+
+def _construct(kind: str, registry: dict[str, Any], spec: ComponentSpec, **extra: Any) -> Any:
+    if spec.name not in registry:
+        raise ConfigError(f"unknown {kind} {spec.name!r}; choose one of {sorted(registry)}")
+    cls = registry[spec.name]
+    allowed = set(inspect.signature(cls).parameters)
+    for key in spec.params:
+        if key not in allowed:
+            raise ConfigError(
+                f"{kind} {spec.name!r}: unknown parameter {key!r}; allowed: {sorted(allowed)}"
+            )
+    return cls(**spec.params, **extra)
+
+
+def _global_planner(spec: ComponentSpec) -> Any:
+    # importing the modules registers "astar", "aco" and "ga"
+    for mod in ("astar", "aco", "ga"):
+        importlib.import_module(f"baselines.global_planners.{mod}")
+    from baselines.global_planners.base import GLOBAL_PLANNERS
+
+    if spec.name in GLOBAL_PLANNERS:
+        allowed = set(inspect.signature(GLOBAL_PLANNERS[spec.name]).parameters)
+        for key in spec.params:
+            if key not in allowed:
+                raise ConfigError(
+                    f"global planner {spec.name!r}: unknown parameter {key!r}; "
+                    f"allowed: {sorted(allowed)}"
+                )
+    return make_global_planner(spec.name, **spec.params)
+
+
+def resolve(entry_point: str) -> Any:
+    """Imports ``"module:attr"`` and returns the attribute.
+
+    Raises:
+        ConfigError: if the string is malformed, the module is missing or has no such attribute.
+    """
+    if entry_point.count(":") != 1:
+        raise ConfigError(f"entry point {entry_point!r} must look like 'package.module:attr'")
+    mod_name, attr = entry_point.split(":")
+    try:
+        module = importlib.import_module(mod_name)
+    except ImportError as exc:
+        raise ConfigError(
+            f"cannot import {mod_name!r} for entry point {entry_point!r}: {exc}"
+        ) from exc
+    if not hasattr(module, attr):
+        raise ConfigError(f"module {mod_name!r} has no attribute {attr!r}")
+    return getattr(module, attr)
+
+
+def make_policy(name: str, **overrides: Any) -> Policy:
+    """Builds a policy by config name (``"aco_dwa"``), YAML path, or ``"module:attr"``.
+
+    Args:
+        name: ``aco_dwa``, ``aco_dwa_fixed``, ``aco``, ``ga``, ``dwa``, ``astar_dwa``, ``random``,
+            a YAML path, or an entry point ``"pkg.module:attr"`` (called with ``**overrides``).
+        **overrides: dotted config overrides (``**{"weights.params.k_th": 4}``) or nested dicts.
+
+    Returns:
+        A policy implementing :class:`acodwa_env.policy.Policy`.
+
+    Raises:
+        ConfigError: for an unknown name, key or parameter.
+    """
+    if ":" in name and not name.endswith((".yaml", ".yml")):
+        return resolve(name)(**overrides)
+    cfg = load_planner_config(name, overrides)
+    if cfg.policy == "random":
+        return RandomPolicy()
+    if cfg.local_controller is None:
+        raise ConfigError(f"policy {name!r}: local_controller is required (dwa or tracker)")
+    extra: dict[str, Any] = {}
+    if cfg.weights is not None:
+        if cfg.local_controller.name != "dwa":
+            raise ConfigError(f"policy {name!r}: weights adapters need local_controller 'dwa'")
+        extra["weight_adapter"] = _construct("weight adapter", WEIGHT_ADAPTERS, cfg.weights)
+    local = _construct("local controller", LOCAL_CONTROLLERS, cfg.local_controller, **extra)
+    planner = None if cfg.global_planner is None else _global_planner(cfg.global_planner)
+    policy_name = Path(name).stem if name.endswith((".yaml", ".yml")) else name
+    return NavigationPolicy(planner, local, name=policy_name, **cfg.navigation.model_dump())

@@ -1,0 +1,11 @@
+# Traditional ACO baseline: ACO global path executed by pure pursuit (no local avoidance);
+# stops when the time to collision < 1 s and replans after 3 s blocked (ALGORITHMS §3.2).
+description: ACO global path + pure-pursuit tracker
+global_planner:
+  name: aco
+  params: {n_ants: 50, n_iterations: 800, alpha: 1.0, beta: 7.0, rho: 0.3, q: 1.0, tau0: 8.0,
+           heuristic: goal, deposit: cycle, rollback: true}
+local_controller:
+  name: tracker
+  params: {v_max: 1.5, ttc_stop: 1.0}
+navigation: {lookahead: 1.0, replan_block_time: 3.0}

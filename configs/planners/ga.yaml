@@ -1,0 +1,9 @@
+# GA baseline: GA global path (population 50, 800 generations) + the same pure-pursuit tracker.
+description: GA global path + pure-pursuit tracker
+global_planner:
+  name: ga
+  params: {pop_size: 50, n_generations: 800}
+local_controller:
+  name: tracker
+  params: {v_max: 1.5, ttc_stop: 1.0}
+navigation: {lookahead: 1.0, replan_block_time: 3.0}

@@ -1,0 +1,262 @@
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from acodwa_env.config import LidarConfig, RobotConfig
+from acodwa_env.errors import ConfigError
+from acodwa_env.grid import OccupancyGrid
+from acodwa_env.kinematics import unicycle_step
+from acodwa_env.layouts import Layout
+from acodwa_env.policy import EpisodeContext
+from baselines.local_controllers.critics import (
+    CRITICS,
+    CriticContext,
+    Footprint,
+    footprint_clearance,
+    make_critic,
+    rectangle_point_distance,
+)
+from baselines.local_controllers.dwa import DynamicWindowController, normalise
+from baselines.local_controllers.scan import (
+    cluster_obstacles,
+    process_scan,
+    static_distance_field,
+    synthetic_scan,
+)
+
+ANGLES = np.linspace(-math.pi, math.pi, 64, endpoint=False)
+
+
+def make_context(occupied: np.ndarray, start=(1.5, 1.5, 0.0), goal=(8.5, 1.5)) -> EpisodeContext:
+    grid = OccupancyGrid(occupied)
+    layout = Layout("test", grid, np.zeros((0, 2), dtype=np.int64))
+    return EpisodeContext(
+        "robot_0", layout, start, goal, RobotConfig(), LidarConfig(n_rays=64), ANGLES, 0.1, 0.3
+    )
+
+
+def open_context(w: int = 20, h: int = 10) -> EpisodeContext:
+    return make_context(np.zeros((h, w), dtype=bool), start=(5.0, 5.0, 0.0), goal=(15.0, 5.0))
+
+
+def scan_for(ctx, pose, circles=None, rng=5.0):
+    ranges = synthetic_scan(ctx.layout.grid, pose, ANGLES, rng, circles)
+    return process_scan(ranges, ANGLES, pose, rng, static_distance_field(ctx.layout.grid))
+
+
+def test_synthetic_scan_matches_geometry():
+    ctx = open_context()
+    ranges = synthetic_scan(ctx.layout.grid, (5.0, 5.0, 0.0), np.array([0.0, math.pi / 2]), 20.0)
+    assert ranges[0] == pytest.approx(15.0, abs=0.02)  # map edge at x = 20
+    assert ranges[1] == pytest.approx(5.0, abs=0.02)
+    r = synthetic_scan(ctx.layout.grid, (5.0, 5.0, 0.0), np.array([0.0]), 5.0, [(7.0, 5.0, 0.5)])
+    assert r[0] == pytest.approx(1.5, abs=1e-6)
+
+
+def test_scan_points_static_dynamic_split_and_clusters():
+    ctx = open_context()
+    pose = (5.0, 5.0, 0.0)
+    scan = scan_for(ctx, pose, circles=[(7.0, 5.0, 0.3)])
+    # the circle's hits are dynamic; everything within range of the map edge is static
+    assert scan.dynamic_points.shape[0] >= 3
+    assert np.all(np.hypot(*(scan.dynamic_points - [7.0, 5.0]).T) == pytest.approx(0.3, abs=0.02))
+    assert not scan.hit.all()  # rays towards the far edges return max range and are dropped
+    obs = cluster_obstacles(scan, ctx.layout.grid, sensing_range=3.0)
+    dyn = [o for o in obs if not o.static]
+    assert len(dyn) == 1
+    assert dyn[0].distance == pytest.approx(1.7, abs=0.02)
+    assert dyn[0].bearing == pytest.approx(0.0, abs=0.06)
+    assert dyn[0].identity[0] == "dyn"
+
+
+def test_cluster_splits_on_range_jump_and_uses_block_ids():
+    occ = np.zeros((12, 12), dtype=bool)
+    occ[7:9, 3:5] = True  # block A ahead-left
+    occ[2:4, 3:5] = True  # block B ahead-right
+    ctx = make_context(occ, start=(1.0, 6.0, 0.0))
+    scan = scan_for(ctx, (1.0, 6.0, 0.0), rng=3.5)
+    obs = cluster_obstacles(scan, ctx.layout.grid, sensing_range=3.5)
+    ids = {o.identity for o in obs if o.identity[0] == "shelf"}
+    assert len(ids) == 2
+    assert len(obs) == len({o.identity for o in obs})  # merged per block
+
+
+def test_rectangle_distance_exact():
+    d = rectangle_point_distance(
+        np.array([0.0]),
+        np.array([0.0]),
+        np.array([0.0]),
+        np.array([[1.0, 0.0], [0.0, 0.1]]),
+        0.35,
+        0.25,
+    )
+    assert d[0] == pytest.approx(-0.15)  # (0, 0.1) lies inside, 0.15 from the long side
+    d2 = rectangle_point_distance(
+        np.array([0.0]),
+        np.array([0.0]),
+        np.array([math.pi / 2]),
+        np.array([[0.0, 1.0]]),
+        0.35,
+        0.25,
+    )
+    assert d2[0] == pytest.approx(0.65)
+
+
+def test_footprint_clearance_in_open_field_and_parked_in_a_cell():
+    ctx = open_context()
+    field = static_distance_field(ctx.layout.grid)
+    fp = Footprint()
+    c = footprint_clearance(
+        np.array([5.0]), np.array([5.0]), np.array([0.0]), fp, field, np.zeros((0, 2))
+    )
+    assert c[0] == pytest.approx(5.0 - 0.40, abs=0.06)  # inflated rear edge at x = 4.6
+    # a 0.7 m robot parked in the corner cell of the map is not "in contact"
+    c2 = footprint_clearance(
+        np.array([0.5]), np.array([0.5]), np.array([0.0]), fp, field, np.zeros((0, 2))
+    )
+    assert 0.0 < c2[0] < 0.2
+
+
+def test_dynamic_window_bounds():
+    ctx = open_context()
+    dwa = DynamicWindowController()
+    dwa.reset(ctx)
+    v_lo, v_hi, w_lo, w_hi = dwa.window(1.0, 0.0)
+    assert (v_lo, v_hi) == pytest.approx((0.9, 1.1))
+    assert (w_lo, w_hi) == pytest.approx((-0.3, 0.3))
+    assert dwa.window(0.0, 2.5)[:2] == pytest.approx((0.0, 0.1))  # eq 14 clips at v_min
+    assert dwa.window(0.0, 2.5)[3] == pytest.approx(2.5)
+    v, w = dwa.sample(1.0, 0.0)
+    assert v.size == 9 * 21 and np.any(w == 0.0)
+
+
+def _rollouts_with_dfree(dwa, v, d_free):
+    scan = scan_for(open_context(), (5.0, 5.0, 0.0))
+    r = dwa.evaluate((5.0, 5.0, 0.0), v, np.zeros_like(v), scan)
+    t_hit = np.where(v > 0, d_free / np.maximum(v, 1e-9), np.inf)
+    return replace(r, d_free=np.full_like(v, d_free), t_hit=t_hit)
+
+
+def test_admissible_velocity_eq15():
+    """d_free = 1 m with a_brake = 1: u <= sqrt(2) = 1.414 (literal), 1.318 with reaction."""
+    ctx = open_context()
+    v = np.linspace(0.0, 2.0, 2001)
+    dwa = DynamicWindowController(angular_admissibility=False, reaction=False)
+    dwa.reset(ctx)
+    ok = dwa.admissible(_rollouts_with_dfree(dwa, v, 1.0))
+    assert v[ok].max() == pytest.approx(math.sqrt(2.0), abs=1e-3)
+    dwa_r = DynamicWindowController(angular_admissibility=False)
+    dwa_r.reset(ctx)
+    ok_r = dwa_r.admissible(_rollouts_with_dfree(dwa_r, v, 1.0))
+    assert v[ok_r].max() == pytest.approx(-0.1 + math.sqrt(0.01 + 2.0), abs=1e-3)
+    assert v[ok_r].max() <= 1.414
+
+
+def test_d_free_is_arc_length_to_contact():
+    occ = np.zeros((10, 20), dtype=bool)
+    occ[:, 7] = True  # wall face at x = 7; inflated front reaches it after 1.6 m
+    ctx = make_context(occ, start=(5.0, 5.0, 0.0))
+    dwa = DynamicWindowController()
+    dwa.reset(ctx)
+    v = np.array([1.0, 2.0])
+    r = dwa.evaluate((5.0, 5.0, 0.0), v, np.zeros(2), scan_for(ctx, (5.0, 5.0, 0.0)))
+    assert r.d_free == pytest.approx([1.6, 1.6], abs=0.11)  # sampled every v * 0.1 m
+    assert dwa.admissible(r).tolist() == [True, False]
+
+
+def test_no_obstacles_target_ahead_accelerates_straight():
+    ctx = open_context(40, 10)
+    dwa = DynamicWindowController()
+    dwa.reset(ctx)
+    for u_c in (0.0, 0.5, 1.95):
+        d = dwa.compute((5.0, 5.0, 0.0), (u_c, 0.0), (35.0, 5.0), scan_for(ctx, (5.0, 5.0, 0.0)))
+        assert d.v == pytest.approx(min(u_c + 1.0 * 0.1, 2.0))
+        assert abs(d.w) < 1e-9
+        assert d.trajectory.shape == (21, 2)
+        assert set(d.breakdown) == {"heading", "clearance", "velocity"}
+
+
+def test_turns_towards_target_on_the_left():
+    ctx = open_context()
+    dwa = DynamicWindowController()
+    dwa.reset(ctx)
+    d = dwa.compute((5.0, 5.0, 0.0), (0.5, 0.0), (5.0, 8.0), scan_for(ctx, (5.0, 5.0, 0.0)))
+    assert d.w > 0.2
+
+
+def test_closed_loop_never_touches_a_robot_ahead():
+    """Ideal drive, DWA each 0.1 s: the footprint never touches the parked robot ahead."""
+    ctx = open_context()
+    dwa = DynamicWindowController()
+    dwa.reset(ctx)
+    obstacle = (8.0, 5.1, 0.3)
+    x, y, th, v, w = 3.0, 5.0, 0.0, 1.0, 0.0
+    min_clear = np.inf
+    for _ in range(150):
+        d = dwa.compute((x, y, th), (v, w), (15.0, 5.0), scan_for(ctx, (x, y, th), [obstacle]))
+        v, w = d.v, d.w
+        x, y, th = (float(a) for a in unicycle_step(x, y, th, v, w, 0.1))
+        pts = obstacle[:2] + 0.3 * np.stack([np.cos(ANGLES), np.sin(ANGLES)], axis=1)
+        clear = rectangle_point_distance(np.array(x), np.array(y), np.array(th), pts, 0.35, 0.25)
+        min_clear = min(min_clear, float(clear))
+    assert min_clear > 0.0
+    assert x > 3.5  # it moved (then passed the robot or stopped in front of it)
+
+
+def test_empty_admissible_set_brakes_then_rotates():
+    occ = np.zeros((10, 20), dtype=bool)
+    occ[:, 6] = True  # wall 0.65 m in front of the footprint
+    ctx = make_context(occ, start=(5.0, 5.0, 0.0))
+    dwa = DynamicWindowController()
+    dwa.reset(ctx)
+    pose = (5.0, 5.0, 0.0)
+    scan = scan_for(ctx, pose)
+    d = dwa.compute(pose, (2.0, 0.0), (15.0, 5.0), scan)
+    assert d.recovery == "brake" and d.n_admissible == 0
+    assert d.v == pytest.approx(1.9)
+    for _ in range(25):  # standing still in front of the wall with the target behind it
+        d = dwa.compute(pose, (0.0, 0.0), (15.0, 5.0), scan)
+    assert d.recovery == "rotate" and d.v == 0.0 and abs(d.w) > 0
+
+
+def test_normalisation_modes():
+    t = np.array([1.0, 2.0, 3.0, 100.0])
+    m = np.array([True, True, True, False])
+    assert normalise(t, m, "minmax") == pytest.approx([0.0, 0.5, 1.0, 0.0])
+    assert normalise(t, m, "sum") == pytest.approx([1 / 6, 2 / 6, 3 / 6, 0.0])
+
+
+def test_smoothing_and_config_errors():
+    ctx = open_context(40, 10)
+    dwa = DynamicWindowController(smoothing=True, normalisation="sum")
+    dwa.reset(ctx)
+    d = dwa.compute((5.0, 5.0, 0.0), (1.0, 0.0), (35.0, 5.0), scan_for(ctx, (5.0, 5.0, 0.0)))
+    assert d.v > 1.0 and abs(d.w) < 0.2
+    with pytest.raises(ConfigError, match="normalisation"):
+        DynamicWindowController(normalisation="softmax")
+    with pytest.raises(ConfigError, match="critic"):
+        DynamicWindowController(weights={"nonexistent": 1.0})
+
+
+def test_critic_registry_and_monotonicity():
+    assert {"heading", "clearance", "velocity", "path_distance", "goal_distance"} <= set(CRITICS)
+    with pytest.raises(ConfigError):
+        make_critic("nope")
+    ctx = open_context()
+    dwa = DynamicWindowController()
+    dwa.reset(ctx)
+    v = np.full(3, 1.0)
+    w = np.array([0.0, 0.3, -0.3])
+    r = dwa.evaluate((5.0, 5.0, 0.0), v, w, scan_for(ctx, (5.0, 5.0, 0.0)))
+    cc = CriticContext(np.array([15.0, 5.0]), ctx.robot.limits)
+    h = make_critic("heading").score(r, cc)
+    assert h[0] > h[1] and h[0] > h[2] and h[0] == pytest.approx(math.pi)
+    capped = CriticContext(np.array([15.0, 5.0]), ctx.robot.limits, speed_cap=0.5)
+    scan = scan_for(ctx, (5.0, 5.0, 0.0))
+    r2 = dwa.evaluate((5.0, 5.0, 0.0), np.array([0.2, 0.5, 0.9]), np.zeros(3), scan)
+    vel = make_critic("velocity").score(r2, capped)
+    assert vel[1] > vel[0] and vel[1] > vel[2]

@@ -1,0 +1,220 @@
+"""Metrics of ALGORITHMS.md §4 on hand-built trajectories."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from acodwa_env.evaluation import metrics as m
+from acodwa_env.evaluation.recorder import AgentTrack, plan_fields, robot_row
+from acodwa_env.grid import OccupancyGrid
+
+
+def straight(x0, y0, x1, y1, step=0.05, theta=None):
+    n = max(2, round(math.hypot(x1 - x0, y1 - y0) / step) + 1)
+    t = np.linspace(0, 1, n)
+    th = math.atan2(y1 - y0, x1 - x0) if theta is None else theta
+    return np.stack([x0 + t * (x1 - x0), y0 + t * (y1 - y0), np.full(n, th)], axis=1)
+
+
+def polyline_poses(points, step=0.05):
+    segs = [straight(*a, *b, step=step) for a, b in itertools.pairwise(points)]
+    return np.concatenate([segs[0]] + [s[1:] for s in segs[1:]])
+
+
+# ---------------------------------------------------------------- collisions
+def test_events_and_contact_time():
+    assert m.count_events([0, 1, 0, 0, 2, 0]) == 3
+    assert m.contact_time([False, True, True, False, True], 0.1) == pytest.approx(0.3)
+
+
+def test_near_misses_debounced_and_contact_excluded():
+    dt = 0.1
+    far, close = 1.0, 0.05
+    # two close approaches separated by 0.1 s (< 0.2 s debounce) are one near miss
+    clear = [far, close, close, far, close, far, far, far]
+    contact = [False] * len(clear)
+    assert m.near_misses(clear, contact, dt) == 1
+    # separated by 0.3 s they are two
+    clear = [far, close, far, far, far, close, far]
+    assert m.near_misses(clear, [False] * len(clear), dt) == 2
+    # an approach that ends in contact is a collision, not a near miss
+    clear = [far, close, 0.0, far, far, far, close, far, far]
+    contact = [False, False, True, False, False, False, False, False, False]
+    assert m.near_misses(clear, contact, dt) == 1
+    assert m.near_misses([far] * 5, [False] * 5, dt) == 0
+
+
+# ---------------------------------------------------------------- path length
+def test_path_length_and_grid_length():
+    poses = polyline_poses([(0, 0), (3, 0), (3, 4)])
+    assert m.path_length(poses) == pytest.approx(7.0)
+    assert m.grid_path_length([(0, 0), (1, 1), (2, 1)], resolution=0.5) == pytest.approx(
+        0.5 * (math.sqrt(2) + 1)
+    )
+    with pytest.raises(ValueError, match="NaN"):
+        m.path_length([[0, 0], [np.nan, 1]])
+
+
+def test_optimal_length_on_grid_with_wall():
+    occ = np.zeros((5, 5), dtype=bool)
+    occ[0:4, 2] = True  # wall in column 2, open at the top row
+    grid = OccupancyGrid(occ)
+    lstar = m.optimal_length(grid, (0.5, 0.5), (4.5, 0.5))
+    _path, ref = grid.astar((0, 0), (4, 0))
+    assert lstar == pytest.approx(ref)
+    assert lstar > 4.0  # the detour
+    occ2 = occ.copy()
+    occ2[4, 2] = True
+    assert math.isnan(m.optimal_length(OccupancyGrid(occ2), (0.5, 0.5), (4.5, 0.5)))
+
+
+# ---------------------------------------------------------------- turns
+GRID_PATHS = [
+    [(0, 0), (1, 0), (2, 0), (3, 0)],  # straight: 0
+    [(0, 0), (1, 0), (2, 0), (2, 1), (2, 2)],  # one 90° turn
+    [(0, 0), (1, 1), (2, 2), (3, 2), (4, 2)],  # one 45° turn
+    [(0, 0), (1, 0), (2, 1), (3, 1), (4, 2), (5, 2)],  # zig-zag: 4
+    [(0, 0), (1, 0), (2, 0), (1, 0), (0, 0)],  # U-turn counts once
+    [(0, 0), (0, 1), (1, 2), (2, 2), (3, 1), (3, 0), (4, 0)],  # mixed: 5
+]
+
+
+@pytest.mark.parametrize("cells", GRID_PATHS)
+def test_grid_path_rendered_as_polyline_gives_the_grid_turn_count(cells):
+    grid_count = m.grid_turns(cells)
+    pts = OccupancyGrid(np.zeros((6, 6), bool)).cells_to_world(cells)
+    poses = polyline_poses([tuple(p) for p in pts], step=0.05)
+    assert m.trajectory_turns(poses, merge_length=0.5).turns == grid_count
+
+
+def test_grid_turns_expected_values():
+    assert [m.grid_turns(c) for c in GRID_PATHS] == [0, 1, 1, 4, 1, 5]
+    assert m.grid_turns([(0, 0), (0, 0), (1, 0), (1, 0), (2, 0)]) == 0  # waits are not turns
+
+
+def test_wiggle_below_rdp_tolerance_is_not_a_turn():
+    x = np.arange(0, 10, 0.05)
+    y = 0.05 * np.sin(2 * np.pi * x / 0.8)  # DWA-like wiggle, 5 cm amplitude
+    poses = np.stack([x, y, np.zeros_like(x)], axis=1)
+    st = m.trajectory_turns(poses)
+    assert st.turns == 0
+    assert st.in_place_rotations == 0
+
+
+def test_small_same_sign_bends_merge_into_one_turn():
+    # three 15° bends 0.3 m apart: each below 30°, merged 45°
+    pts = [(0.0, 0.0), (2.0, 0.0)]
+    heading = 0.0
+    for _ in range(3):
+        heading += math.radians(15)
+        last = pts[-1]
+        pts.append((last[0] + 0.3 * math.cos(heading), last[1] + 0.3 * math.sin(heading)))
+    last = pts[-1]
+    pts.append((last[0] + 2 * math.cos(heading), last[1] + 2 * math.sin(heading)))
+    vertices = np.asarray(pts)
+    dpsi = m.polyline_heading_changes(vertices, merge_length=0.5)
+    assert len(dpsi) == 1 and math.degrees(dpsi[0]) == pytest.approx(45.0)
+    assert m.polyline_heading_changes(vertices, merge_length=0.1).size == 3
+
+
+def test_in_place_rotation_heading_change_and_reversals():
+    # drive 3 m east, rotate 90° on the spot, drive 3 m north, then turn right 90°, drive east
+    a = straight(0, 0, 3, 0, theta=0.0)
+    spin = np.stack([np.full(10, 3.0), np.zeros(10), np.linspace(0, math.pi / 2, 10)], axis=1)
+    b = straight(3, 0, 3, 3, theta=math.pi / 2)
+    c = straight(3, 3, 6, 3, theta=0.0)
+    c[:20, 2] = np.linspace(math.pi / 2, 0.0, 20)  # the right turn is driven over 1 m
+    st = m.trajectory_turns(np.concatenate([a, spin, b, c]))
+    assert st.turns == 2
+    assert st.in_place_rotations == 1
+    assert st.heading_change == pytest.approx(math.pi, abs=0.1)
+    assert st.reversals == 1  # left then right
+    # a stationary jitter of ±10° is not a rotation
+    jitter = np.stack([np.zeros(20), np.zeros(20), np.radians(10) * (-1) ** np.arange(20)], 1)
+    assert m.in_place_rotations(jitter) == 0
+
+
+def test_rdp_keeps_corners_and_drops_collinear_points():
+    pts = np.array([[0, 0], [1, 0], [2, 0], [2, 1], [2, 2]], float)
+    out = m.rdp(pts, 0.15)
+    np.testing.assert_allclose(out, [[0, 0], [2, 0], [2, 2]])
+    res = m.resample_polyline(pts, 0.1)
+    assert len(res) == 41 and np.allclose(res[-1], [2, 2])
+
+
+# ---------------------------------------------------------------- success, time, throughput
+def test_success_time_censoring_and_throughput():
+    assert m.first_arrival_index([False, False, True, True]) == 2
+    assert m.first_arrival_index([False, False]) is None
+    assert m.within_tolerance((1.0, 1.0), (1.2, 1.2), 0.3)
+    assert not m.within_tolerance((1.0, 1.0), (1.3, 1.3), 0.3)
+    assert m.censored_time(12.5, 60.0) == 12.5
+    assert m.censored_time(None, 60.0) == 60.0  # failures are censored, never dropped
+    assert m.throughput_per_minute(6, 120.0) == pytest.approx(3.0)
+
+
+def test_timing_mean_and_p95():
+    mean, p95 = m.timing_ms(np.arange(1, 101) * 1e-3)
+    assert mean == pytest.approx(50.5)
+    assert p95 == pytest.approx(95.05)
+    assert all(math.isnan(v) for v in m.timing_ms([]))
+
+
+# ---------------------------------------------------------------- convergence
+def test_convergence_and_stagnation():
+    trace = [50, 48, 48, 45, 45, 45, 44.9999999999, 45, 45] + [44.0] * 60
+    assert m.convergence_iteration(trace) == 10
+    assert m.stagnation_iteration(trace, window=50) == 10
+    # a plateau of only 3 iterations is not stagnation with W = 3+
+    assert m.stagnation_iteration([5, 4, 4, 4, 3], window=3) is None
+    assert m.stagnation_iteration([5, 4, 4, 4, 4, 3], window=3) == 2
+    assert m.convergence_iteration([7.0]) == 1
+    assert m.convergence_iteration([math.inf, math.inf]) is None
+    np.testing.assert_array_equal(m.best_so_far([5, 7, np.nan, 3, 4]), [5, 5, 5, 3, 3])
+
+
+# ---------------------------------------------------------------- one robot row
+def test_robot_row_from_a_hand_built_track():
+    occ = np.zeros((6, 6), dtype=bool)
+    grid = OccupancyGrid(occ)
+    poses = polyline_poses([(0.5, 0.5), (4.5, 0.5), (4.5, 4.5)], step=0.2)
+    tr = AgentTrack()
+    n = len(poses)
+    tr.poses = list(poses)
+    tr.times = [0.1 * k for k in range(n)]
+    steps = n - 1
+    tr.collisions = {"robot": [0] * steps, "static": [0] * steps, "obstacle": [0] * steps}
+    tr.collisions["robot"][3] = 1
+    tr.in_contact = {t: [False] * steps for t in ("robot", "static", "obstacle")}
+    tr.in_contact["robot"][3] = tr.in_contact["robot"][4] = True
+    tr.min_clearance = [1.0] * steps
+    tr.reached = [False] * (steps - 1) + [True]
+    tr.tasks_completed = 1
+    stats = {"cells": [(0, 0), (4, 0), (4, 4)], "length": 8.0, "trace": [9.0, 8.0, 8.0]}
+    stats |= {"wall_time": 0.2, "step_times": [0.001, 0.003]}
+    row = robot_row(
+        tr,
+        start=(0.5, 0.5, 0),
+        goal=(4.5, 4.5),
+        grid=grid,
+        dt=0.1,
+        t_max=60,
+        inflation=0.25,
+        stats=stats,
+    )
+    assert row["success"] and not row["collision_free_success"] and not row["timeout"]
+    assert row["collisions_robot"] == 1 and row["collisions_total"] == 1
+    assert row["contact_time_robot"] == pytest.approx(0.2)
+    assert row["path_length"] == pytest.approx(8.0)
+    assert row["optimal_length"] == pytest.approx(4 * math.sqrt(2))
+    assert row["path_ratio"] == pytest.approx(8.0 / (4 * math.sqrt(2)))
+    assert row["turns"] == 1
+    assert row["time_to_goal"] == pytest.approx(0.1 * steps)
+    assert row["throughput_per_min"] == pytest.approx(1.0)
+    assert row["plan_turns"] == 1 and row["convergence_iter"] == 2
+    assert row["step_time_mean_ms"] == pytest.approx(2.0)
+    assert plan_fields(None) == {}
