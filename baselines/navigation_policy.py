@@ -35,9 +35,13 @@ from acodwa_env.grid import Cell, OccupancyGrid
 from acodwa_env.kinematics import DriveLimits, encode_action
 from acodwa_env.policy import EpisodeContext
 from baselines.global_planners.base import GlobalPlanner, PlanResult
+from baselines.global_planners.postprocess import prune_line_of_sight
 from baselines.local_controllers.aco_weights import GapPheromoneWeights
-from baselines.local_controllers.dwa import Decision
-from baselines.local_controllers.scan import Scan, process_scan, static_distance_field
+from baselines.local_controllers.objective import Decision
+from baselines.local_controllers.obstacles import ObstacleSource
+from baselines.local_controllers.scan import Scan, static_distance_field
+from baselines.local_controllers.static_gap import gap_heuristic_weight
+from baselines.local_controllers.traffic import TrafficRules
 
 
 class LocalController(Protocol):
@@ -78,12 +82,15 @@ def speed_cap(
     limits: DriveLimits,
     goal_tolerance: float,
     corner_speed: float = 0.8,
+    corner_margin: float = 0.0,
 ) -> float:
     """Highest speed from which the robot can still slow down for the goal and the turns ahead.
 
     The goal asks for √(2·a_brake·max(d_goal − tol/2, 0)); a path vertex at distance d that turns
     by Δψ ≥ 30° asks for √(v_c² + 2·a_brake·d) with v_c = corner_speed·(π/2)/|Δψ| (0.8 m/s at
-    90°). Not part of the paper: a DWA with min-max normalised velocity never slows down by itself.
+    90°), with d shortened by ``corner_margin`` (a turn at the corner speed starts before the
+    vertex: with α = 3 rad/s² a 90° turn takes ~1.4 s, ~0.6 m each side of it at 0.8 m/s).
+    Not part of the paper: a DWA with min-max normalised velocity never slows down by itself.
 
     Returns:
         The cap in m/s (at most v_max).
@@ -99,7 +106,8 @@ def speed_cap(
         sharp = (turn >= math.radians(30)) & (length[:-1] > 1e-6)
         if sharp.any():
             v_c = np.minimum(corner_speed * (math.pi / 2) / turn[sharp], limits.v_max)
-            cap = min(cap, float(np.sqrt(v_c**2 + 2 * a * dist[sharp]).min()))
+            d = np.maximum(dist[sharp] - corner_margin, 0.0)
+            cap = min(cap, float(np.sqrt(v_c**2 + 2 * a * d).min()))
     return min(cap, limits.v_max)
 
 
@@ -131,6 +139,23 @@ class NavigationPolicy:
         on_unreachable: ``"raise"`` (PlanningError at reset) or ``"straight"``.
         local_path_length: path length handed to the local controller (critics), m.
         corner_speed: speed at a 90° turn of the path, m/s (see :func:`speed_cap`).
+        corner_margin: distance before a path vertex where the corner speed applies, m.
+        obstacle_source: ``"lidar"``, ``"camera"`` or ``"fused"`` (see
+            :mod:`baselines.local_controllers.obstacles`).
+        track_obstacles: estimate the velocities of dynamic obstacles (the DWA predicts them).
+        tracker: :class:`~baselines.local_controllers.obstacles.ObstacleTracker` parameters.
+        traffic: :class:`~baselines.local_controllers.traffic.TrafficRules` parameters, or None
+            (no keep-right, no yielding).
+        regulated: slow down to v_max·cos α while the target is α off the heading.
+        prune_margin: follow the global path with line-of-sight-redundant nodes removed
+            (:func:`~baselines.global_planners.postprocess.prune_line_of_sight`, shortcuts
+            keeping this static clearance, m); None follows every node. Plan statistics
+            (length, turns) always describe the planner's own path.
+        global_gap_heuristic: multiply the ACO heuristic by 1 − κ·ζ_static per cell
+            (ALGORITHMS §3.2, :mod:`~baselines.local_controllers.static_gap`); needs a
+            planner with ``heuristic_weight`` (ACO).
+        gap_kappa: κ of the gap heuristic.
+        gap_radius: sensing radius of ζ_static, m.
     """
 
     def __init__(
@@ -147,6 +172,16 @@ class NavigationPolicy:
         on_unreachable: str = "raise",
         local_path_length: float = 8.0,
         corner_speed: float = 0.8,
+        corner_margin: float = 0.0,
+        obstacle_source: str = "lidar",
+        track_obstacles: bool = True,
+        tracker: Mapping[str, float] | None = None,
+        traffic: Mapping[str, float] | None = None,
+        regulated: bool = True,
+        prune_margin: float | None = None,
+        global_gap_heuristic: bool = False,
+        gap_kappa: float = 0.5,
+        gap_radius: float = 3.0,
     ) -> None:
         if lookahead <= 0 or replan_block_time <= 0:
             raise ConfigError(f"lookahead and replan_block_time must be > 0, got {lookahead}")
@@ -163,8 +198,18 @@ class NavigationPolicy:
         self.inflate = inflate
         self.block_radius = block_radius
         self.local_path_length = local_path_length
-        self.corner_speed = corner_speed
+        self.corner_speed, self.corner_margin = corner_speed, corner_margin
         self.on_unreachable = on_unreachable
+        self.regulated, self.prune_margin = regulated, prune_margin
+        if global_gap_heuristic and not hasattr(global_planner, "heuristic_weight"):
+            raise ConfigError("global_gap_heuristic needs the ACO global planner")
+        self.global_gap_heuristic, self.gap_kappa = global_gap_heuristic, gap_kappa
+        self.gap_radius = gap_radius
+        try:
+            self.source = ObstacleSource(obstacle_source, track=track_obstacles, tracker=tracker)
+            self.traffic = None if traffic is None else TrafficRules(**traffic)
+        except TypeError as exc:
+            raise ConfigError(f"navigation.tracker / navigation.traffic: {exc}") from None
         self.context: EpisodeContext | None = None
         self._rng = np.random.default_rng()
 
@@ -180,7 +225,12 @@ class NavigationPolicy:
         grid = context.layout.grid
         self.grid = grid.inflated(0.5 * context.robot.width) if self.inflate else grid
         self.field = static_distance_field(grid)
+        if self.global_gap_heuristic:  # static map only: the same for every episode on it
+            self.global_planner.heuristic_weight = gap_heuristic_weight(  # type: ignore[union-attr]
+                self.grid, self.gap_kappa, self.gap_radius
+            )
         self.local.reset(context)
+        self.source.reset()
         self.goal = np.asarray(context.goal, dtype=np.float64)
         self.plans: list[dict[str, Any]] = []
         self.local_times: list[float] = []
@@ -227,6 +277,8 @@ class NavigationPolicy:
             return
         pts = np.asarray(result.points, dtype=np.float64).copy()
         pts[-1] = self.goal  # the goal itself, not its cell centre
+        if self.prune_margin is not None:
+            pts = prune_line_of_sight(pts, self.field, margin=self.prune_margin)
         self.path = pts
         self.plans.append(self._plan_stats(result, reason))
 
@@ -300,13 +352,21 @@ class NavigationPolicy:
             self.goal = goal
             self._blocked = 0.0
             self._plan(pose[:2], reason="new_goal")
-        scan = process_scan(observation["lidar"], ctx.ray_angles, pose, ctx.lidar.range, self.field)
+        scan = self.source.scan(
+            observation, pose, ctx.ray_angles, ctx.lidar.range, self.field, self._time
+        )
         target, final = self._target(pose[:2])
         local_path = self._local_path(pose)
-        cap = speed_cap(
-            pose[:2], self.goal, local_path, ctx.robot.limits, ctx.goal_tolerance, self.corner_speed
-        )
-        if self.path is not None:  # regulated pursuit: slow down while the target is off-axis
+        lim, tol = ctx.robot.limits, ctx.goal_tolerance
+        cap = speed_cap(pose[:2], self.goal, local_path, lim, tol, self.corner_speed,
+                        self.corner_margin)  # fmt: skip
+        if self.traffic is not None and not final:
+            target, traffic_cap = self.traffic.apply(
+                pose, float(vel[0]), target, scan.dynamic_points, scan.dynamic_velocities,
+                self.field,
+            )  # fmt: skip
+            cap = cap if traffic_cap is None else min(cap, traffic_cap)
+        if self.path is not None and self.regulated:  # slow down while the target is off-axis
             alpha = math.atan2(target[1] - pose[1], target[0] - pose[0]) - pose[2]
             cap = min(cap, max(ctx.robot.limits.v_max * math.cos(alpha), 0.0))
         self.decision = self.local.compute(

@@ -58,6 +58,26 @@ class NavigationSpec(_Strict):
     inflate: bool = Field(True, description="inflate the grid by half the robot width")
     block_radius: float = Field(3.0, gt=0, description="dynamic points marked on replan, m")
     on_unreachable: Literal["raise", "straight"] = Field("raise", description="fallback")
+    local_path_length: float = Field(8.0, gt=0, description="path handed to the critics, m")
+    corner_speed: float = Field(0.8, gt=0, description="speed at a 90° path turn, m/s")
+    corner_margin: float = Field(0.0, ge=0, description="corner speed this far before it, m")
+    obstacle_source: Literal["lidar", "camera", "fused"] = Field(
+        "lidar", description="dynamic obstacles from the lidar, the camera detections, or both"
+    )
+    track_obstacles: bool = Field(True, description="estimate dynamic obstacle velocities")
+    tracker: dict[str, float] | None = Field(None, description="ObstacleTracker parameters")
+    traffic: dict[str, float] | None = Field(
+        None, description="TrafficRules parameters (keep right, yield); None: off"
+    )
+    regulated: bool = Field(True, description="slow to v_max·cos α for an off-axis target")
+    global_gap_heuristic: bool = Field(
+        False, description="ACO heuristic × (1 − κ·ζ_static), ALGORITHMS §3.2"
+    )
+    gap_kappa: float = Field(0.5, ge=0, le=1, description="κ of the global gap heuristic")
+    gap_radius: float = Field(3.0, gt=0, description="sensing radius of ζ_static, m")
+    prune_margin: float | None = Field(
+        None, gt=0, description="follow the line-of-sight-pruned path (clearance, m); None: off"
+    )
 
 
 class PlannerConfig(_Strict):

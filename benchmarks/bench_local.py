@@ -1,16 +1,19 @@
-"""Times one DWA and one ACO-DWA decision in a dense scene, and a plain-Python DWA for the ratio.
+"""Times DWA / ACO-DWA decisions and a whole ``NavigationPolicy.act`` in a dense scene.
 
 Run: ``.venv/bin/python benchmarks/bench_local.py [--repeats 300]``. The scene is the paper layout
 (30 x 30 m, 1 m cells) with the robot at an aisle crossing, four other robots around it, and a
 64-ray 360° 5 m lidar simulated by :func:`baselines.local_controllers.scan.synthetic_scan`.
-Default sampling (9 x 21 candidates, 2 s at 0.1 s). Times are medians of single decisions
-(scan processing included), single thread.
+Default sampling (9 x 21 candidates, 2 s at 0.1 s). Medians of single calls (scan processing
+included), single thread, of wall time (``perf_counter``) and CPU time (``process_time``: the
+machine may be shared, CPU time is what the process itself spent). The numba kernels are
+compiled (or loaded from the cache) before timing.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import platform
 import statistics
 import time
@@ -24,6 +27,7 @@ from acodwa_env.policy import EpisodeContext
 from baselines.local_controllers.aco_weights import GapPheromoneWeights
 from baselines.local_controllers.dwa import DynamicWindowController
 from baselines.local_controllers.scan import process_scan, static_distance_field, synthetic_scan
+from baselines.registry import make_policy
 
 ANGLES = np.linspace(-math.pi, math.pi, 64, endpoint=False)
 POSE = (8.0, 9.0, 0.3)
@@ -89,13 +93,31 @@ def python_dwa(ctrl: DynamicWindowController, pose, velocity, target, scan) -> t
     return best[0], best[1]
 
 
-def median_ms(fn, repeats: int) -> float:
-    times = []
+def median_ms(fn, repeats: int) -> tuple[float, float]:
+    """Median wall and CPU milliseconds of ``repeats`` calls (after one warm-up call)."""
+    fn()
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(times)
+        cpu.append(time.process_time() - c0)
+        wall.append(time.perf_counter() - t0)
+    return 1e3 * statistics.median(wall), 1e3 * statistics.median(cpu)
+
+
+def policy_act(name: str, ctx: EpisodeContext, ranges: np.ndarray, repeats: int):
+    """Median wall/CPU ms of ``make_policy(name).act`` on the scene (global planning excluded)."""
+    pol = make_policy(name)
+    pol.reset(ctx, seed=0)
+    c, s = math.cos(POSE[2]), math.sin(POSE[2])
+    d = np.subtract(ctx.goal, POSE[:2])
+    obs = {
+        "pose": np.asarray(POSE, np.float32),
+        "goal": np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]], np.float32),
+        "velocity": np.array([1.0, 0.2], np.float32),
+        "lidar": ranges.astype(np.float32),
+    }
+    return median_ms(lambda: pol.act(obs), repeats)
 
 
 def main() -> None:
@@ -119,21 +141,36 @@ def main() -> None:
         scan = process_scan(ranges, ANGLES, POSE, 5.0, field)
         return ctrl.compute(POSE, (1.0, 0.2), TARGET, scan)
 
+    np_dwa = DynamicWindowController(backend="numpy")
+    np_dwa.reset(ctx)
+    np_aco = DynamicWindowController(backend="numpy", weight_adapter=GapPheromoneWeights())
+    np_aco.reset(ctx)
     scan = process_scan(ranges, ANGLES, POSE, 5.0, field)
-    t_dwa = median_ms(lambda: decide(dwa), args.repeats)
-    t_aco = median_ms(lambda: decide(aco), args.repeats)
-    t_py = median_ms(lambda: python_dwa(dwa, POSE, (1.0, 0.2), TARGET, scan), 5)
+    rows = [
+        ("DWA, numba kernel (default)", median_ms(lambda: decide(dwa), args.repeats)),
+        ("ACO-DWA (DWA + gap weights), numba", median_ms(lambda: decide(aco), args.repeats)),
+        ("DWA, numpy reference", median_ms(lambda: decide(np_dwa), args.repeats)),
+        ("ACO-DWA, numpy reference", median_ms(lambda: decide(np_aco), args.repeats)),
+    ]  # fmt: skip
+    for name in ("aco_dwa", "astar_dwa"):
+        rows.append(
+            (f"NavigationPolicy.act, {name} (lidar)", policy_act(name, ctx, ranges, args.repeats))
+        )
+    t_py = median_ms(lambda: python_dwa(dwa, POSE, (1.0, 0.2), TARGET, scan), 3)
+    rows.append(("DWA rollout + scoring, plain Python loops", t_py))
     d = decide(aco)
     print(f"scene: {len(scan.dynamic_points)} dynamic points, K={adapter.k}, dense={adapter.dense}")
     print(
-        f"machine: {platform.processor() or platform.machine()}, Python {platform.python_version()}"
+        f"machine: {platform.processor() or platform.machine()}, "
+        f"Python {platform.python_version()}, "
+        f"load average {os.getloadavg()[0]:.1f} ({os.cpu_count()} cores)"
     )
-    print("| decision (9 x 21 candidates, T = 2 s) | median ms |")
-    print("|---|---|")
-    print(f"| DWA (vectorised numpy) | {t_dwa:.3f} |")
-    print(f"| ACO-DWA (DWA + gap pheromone weights) | {t_aco:.3f} |")
-    print(f"| DWA rollout + scoring, plain Python loops | {t_py:.1f} |")
-    print(f"| ratio plain Python / vectorised DWA | {t_py / t_dwa:.0f}x |")
+    print("| call (9 x 21 candidates, T = 2 s) | median wall ms | median CPU ms |")
+    print("|---|---|---|")
+    for label, (w, c) in rows:
+        print(f"| {label} | {w:.3f} | {c:.3f} |")
+    print(f"| ratio plain Python / numba DWA | {t_py[0] / rows[0][1][0]:.0f}x | "
+          f"{t_py[1] / max(rows[0][1][1], 1e-9):.0f}x |")  # fmt: skip
     print(f"ACO-DWA chose v={d.v:.2f} w={d.w:.2f}, weights={d.weights}")
 
 

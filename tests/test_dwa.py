@@ -260,3 +260,55 @@ def test_critic_registry_and_monotonicity():
     r2 = dwa.evaluate((5.0, 5.0, 0.0), np.array([0.2, 0.5, 0.9]), np.zeros(3), scan)
     vel = make_critic("velocity").score(r2, capped)
     assert vel[1] > vel[0] and vel[1] > vel[2]
+
+
+def test_numba_and_numpy_backends_agree_on_candidate_scores():
+    from baselines.local_controllers.aco_weights import GapPheromoneWeights
+
+    occ = np.zeros((12, 20), dtype=bool)
+    occ[7:9, 6:12] = True
+    ctx = make_context(occ, start=(3.0, 6.0, 0.2), goal=(18.0, 6.0))
+    pose = (3.0, 6.0, 0.2)
+    scan = scan_for(ctx, pose, circles=[(5.0, 5.5, 0.3), (4.0, 7.5, 0.25)])
+    vel = np.tile([-0.8, 0.1], (len(scan.dynamic_points), 1))
+    scan = replace(scan, dynamic_velocities=vel)
+    out = []
+    for backend in ("numba", "numpy"):
+        d = DynamicWindowController(
+            backend=backend, weight_adapter=GapPheromoneWeights(), inflation_rate=0.05
+        )
+        d.reset(ctx)
+        v, w = d.sample(1.0, 0.1)
+        r = d.evaluate(pose, v, w, scan)
+        crit = CriticContext(np.array([8.0, 6.0]), ctx.robot.limits)
+        scores = {k: c.score(r, crit) for k, c in d.critics.items()}
+        dec = d.compute(pose, (1.0, 0.1), (8.0, 6.0), scan)
+        out.append((r, scores, dec))
+    (r1, s1, d1), (r2, s2, d2) = out
+    assert np.isfinite(r1.t_hit).any()  # the scene has contacts to agree on
+    for a in ("x", "y", "theta", "clearance", "t_hit", "d_free"):
+        np.testing.assert_allclose(getattr(r1, a), getattr(r2, a), atol=1e-9)
+    for k in s1:
+        np.testing.assert_allclose(s1[k], s2[k], atol=1e-9)
+    assert (d1.v, d1.w) == pytest.approx((d2.v, d2.w))
+
+
+def test_moving_points_are_predicted_along_their_velocity():
+    ctx = open_context()
+    pose = (5.0, 5.0, 0.0)
+    scan = scan_for(ctx, pose, circles=[(9.0, 5.0, 0.3)])
+    d = DynamicWindowController()
+    d.reset(ctx)
+    v, w = np.array([1.0]), np.array([0.0])
+    still = d.evaluate(pose, v, w, scan)
+    oncoming = replace(scan, dynamic_velocities=np.tile([-1.5, 0.0], (len(scan.dynamic_points), 1)))
+    moving = d.evaluate(pose, v, w, oncoming)
+    assert not np.isfinite(still.t_hit[0])  # 2 m of travel stops short of the point at 8.7 m
+    assert moving.t_hit[0] < 2.0  # the oncoming robot closes the gap within the horizon
+
+
+def test_min_span_keeps_small_clearance_differences_small():
+    mask = np.ones(3, dtype=bool)
+    c = np.array([0.51, 0.55, 0.59])
+    assert normalise(c, mask, "minmax")[2] == pytest.approx(1.0)
+    assert normalise(c, mask, "minmax", 0.3)[2] == pytest.approx(0.08 / 0.3)

@@ -1,17 +1,30 @@
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
-from test_dwa import make_context
+from test_dwa import make_context, open_context
 
 import acodwa_env
 from acodwa_env.errors import ConfigError, PlanningError
 from acodwa_env.kinematics import decode_action
 from acodwa_env.policy import Policy, RandomPolicy
+from baselines.local_controllers.obstacles import (
+    ObstacleSource,
+    ObstacleTracker,
+    camera_points,
+    virtual_ranges,
+)
+from baselines.local_controllers.scan import static_distance_field, synthetic_scan
+from baselines.local_controllers.static_gap import gap_heuristic_weight, static_gap_danger
+from baselines.local_controllers.traffic import TrafficRules
 from baselines.navigation_policy import convergence_iteration, speed_cap
 from baselines.registry import available_policies, make_policy, resolve
 
-POLICIES = ["aco_dwa", "aco_dwa_fixed", "astar_dwa", "aco", "ga", "dwa", "random"]
+POLICIES = ["aco_dwa", "aco_dwa_fixed", "aco_dwa_camera", "astar_dwa", "aco", "ga", "dwa", "random"]
+# closed-loop tests run without the camera (aco_dwa_camera needs perception.enabled)
+CLOSED_LOOP = [p for p in POLICIES if p != "aco_dwa_camera"]
 ARRIVING = {"aco_dwa", "aco_dwa_fixed", "astar_dwa", "aco", "ga"}
 
 
@@ -111,6 +124,118 @@ def test_deterministic_for_a_seed():
     assert runs[0] == runs[1]
 
 
+def _detections(rows):
+    det = np.zeros((8, 6), np.float32)
+    for i, (rng, bearing, cls) in enumerate(rows):
+        det[i, :2] = rng, bearing
+        det[i, 2 + ("robot", "worker", "cart").index(cls)] = 1.0
+        det[i, 5] = 1.0
+    return det
+
+
+def _obs(ctx, pose, lidar=None, det=None):
+    o = {"pose": np.asarray(pose, np.float32)}
+    o["lidar"] = (
+        np.full(ctx.ray_angles.size, ctx.lidar.range, np.float32) if lidar is None else lidar
+    )
+    if det is not None:
+        o["detections"] = det
+    return o
+
+
+def test_camera_points_have_class_sizes():
+    pose = np.array([5.0, 5.0, 0.0])
+    pts = camera_points(_detections([(2.0, 0.0, "robot")]), pose)
+    assert pts[:, 0].min() == pytest.approx(6.65) and pts[:, 0].max() == pytest.approx(7.35)
+    assert np.ptp(pts[:, 1]) == pytest.approx(0.5)
+    w = camera_points(_detections([(2.0, math.pi / 2, "worker")]), pose)
+    assert np.hypot(w[:, 0] - 5.0, w[:, 1] - 7.0) == pytest.approx(0.25)
+    cart = camera_points(_detections([(3.0, 0.0, "cart")]), pose)
+    assert np.ptp(cart[:, 0]) == pytest.approx(1.0) and np.ptp(cart[:, 1]) == pytest.approx(0.6)
+    assert camera_points(np.zeros((8, 6), np.float32), pose).shape == (0, 2)
+
+
+def test_virtual_ranges_match_the_reference_ray_caster():
+    occ = np.zeros((10, 20), dtype=bool)
+    occ[4:6, 8:10] = True
+    ctx = make_context(occ, start=(2.0, 5.0, 0.0))
+    field = static_distance_field(ctx.layout.grid)
+    pose = np.array([2.0, 5.0, 0.3])
+    ref = synthetic_scan(ctx.layout.grid, pose, ctx.ray_angles, 8.0)
+    got = virtual_ranges(field, pose, ctx.ray_angles, 8.0)
+    assert np.abs(got - ref).max() < 0.1
+
+
+def test_obstacle_source_modes():
+    ctx = open_context()
+    field = static_distance_field(ctx.layout.grid)
+    pose = np.array([2.0, 5.0, 0.0])
+    lidar = synthetic_scan(ctx.layout.grid, pose, ctx.ray_angles, 5.0, [(4.0, 5.0, 0.3)])
+    det = _detections([(3.0, math.pi / 2, "worker")])
+    obs = _obs(ctx, pose, lidar.astype(np.float32), det)
+    args = (pose, ctx.ray_angles, 5.0, field, 0.0)
+    lid = ObstacleSource("lidar").scan(obs, *args)
+    cam = ObstacleSource("camera").scan(obs, *args)
+    fus = ObstacleSource("fused").scan(obs, *args)
+    near_robot = lambda s: (np.hypot(*(s.dynamic_points - [4.0, 5.0]).T) < 0.5).sum()  # noqa: E731
+    near_worker = lambda s: (np.hypot(*(s.dynamic_points - [2.0, 8.0]).T) < 0.5).sum()  # noqa: E731
+    assert near_robot(lid) > 0 and near_worker(lid) == 0  # lidar: only what the lidar hits
+    assert near_robot(cam) == 0 and near_worker(cam) > 0  # camera: only detections
+    assert near_robot(fus) > 0 and near_worker(fus) > 0  # fused: both
+    # the camera mode's static obstacles come from the floor plan (the map edge here)
+    assert cam.static.any() and cam.dynamic_velocities.shape == cam.dynamic_points.shape
+    with pytest.raises(ConfigError, match="perception"):
+        ObstacleSource("camera").scan(_obs(ctx, pose), *args)
+    with pytest.raises(ConfigError):
+        ObstacleSource("radar")
+
+
+def test_tracker_estimates_velocity_of_a_moving_cluster():
+    tr = ObstacleTracker()
+    blob = np.array([[0.0, 0.0], [0.1, 0.05], [0.0, 0.1]])
+    parked = np.array([[5.0, 5.0], [5.1, 5.0]])
+    for k in range(8):
+        t = 0.1 * k
+        shift = np.array([1.2 * t, -0.5 * t])
+        pts = np.concatenate([blob + shift, parked])
+        vel = tr.update(pts, t)
+    assert vel[:3] == pytest.approx(np.tile([1.2, -0.5], (3, 1)), abs=1e-6)
+    assert vel[3:] == pytest.approx(np.zeros((2, 2)))  # standing still
+    assert len(tr.tracks) == 2
+    assert tr.update(np.zeros((0, 2)), 2.0).shape == (0, 2) and not tr.tracks  # aged out
+
+
+def test_traffic_keeps_right_and_one_of_two_head_on_robots_yields():
+    occ = np.zeros((6, 20), dtype=bool)
+    occ[0:2, :] = True  # a 2 m aisle, y in [2, 4]
+    occ[4:6, :] = True
+    ctx = make_context(occ, start=(2.0, 3.5, 0.0))
+    field = static_distance_field(ctx.layout.grid)
+    rules = TrafficRules()
+    east = np.array([5.0, 3.5, 0.0])
+    other = np.array([[7.5, 3.5]])
+    tgt, cap = rules.apply(east, 1.5, np.array([6.5, 3.5]), other, np.array([[-1.5, 0.0]]), field)
+    assert tgt[1] < 3.0 and tgt[1] >= 2.4 and cap == pytest.approx(rules.yield_speed)  # heading 0
+    west = np.array([7.5, 3.5, math.pi])
+    tgt2, cap2 = rules.apply(
+        west, 1.5, np.array([6.0, 3.5]), east[None, :2], np.array([[1.5, 0]]), field
+    )
+    assert tgt2[1] > 3.4 and cap2 is None  # keeps right (north when driving west), does not yield
+    free, none = rules.apply(east, 1.5, np.array([6.5, 3.5]), np.zeros((0, 2)), None, field)
+    assert free == pytest.approx([6.5, 3.5]) and none is None
+
+
+def test_static_gap_heuristic():
+    occ = np.zeros((20, 20), dtype=bool)
+    occ[9:11, 4:16] = True
+    ctx = make_context(occ)
+    z = static_gap_danger(ctx.layout.grid)
+    assert z.max() == pytest.approx(1.0) and z.min() >= 0.0 and np.all(z[occ] == 0)
+    assert z[8, 10] > 0.3 and z[15, 10] == 0.0  # beside the shelf vs 5 m from everything
+    hw = gap_heuristic_weight(ctx.layout.grid, kappa=0.5)
+    assert hw.min() == pytest.approx(0.5) and hw.max() <= 1.0
+
+
 def _drive(name, n_robots, max_cycles, seed=0, **overrides):
     if n_robots == 1:
         tasks = {"starts": [(0.5, 0.5, 0.0)], "goals": [(29.5, 29.5)]}
@@ -143,7 +268,7 @@ def test_fast_integration_astar_dwa_corner_to_corner():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", POLICIES)
+@pytest.mark.parametrize("name", CLOSED_LOOP)
 def test_one_robot_corner_to_corner(name):
     arrived, collisions = _drive(name, 1, 1200)
     print(f"{name}: arrived={sorted(arrived)} collisions={collisions}")
@@ -152,7 +277,7 @@ def test_one_robot_corner_to_corner(name):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", POLICIES)
+@pytest.mark.parametrize("name", CLOSED_LOOP)
 def test_four_robots_crossing(name):
     arrived, collisions = _drive(name, 4, 1500)
     print(f"{name}: arrived={sorted(arrived)} collisions={collisions}")

@@ -35,6 +35,7 @@ from acodwa_env.grid import OccupancyGrid
 from acodwa_env.kinematics import DriveLimits
 from acodwa_env.policy import EpisodeContext
 from baselines.local_controllers.critics import Rollouts
+from baselines.local_controllers.kernels import crossings_kernel
 from baselines.local_controllers.scan import Obstacle, Scan, cluster_obstacles
 
 TERMS = ("heading", "clearance", "velocity")
@@ -157,8 +158,14 @@ class Gap:
     passable: bool
 
 
-def crossings(rollouts: Rollouts, gaps: Sequence[Gap]) -> NDArray[np.bool_]:
+def crossings(rollouts: Rollouts, gaps: Sequence[Gap], backend: str = "numba") -> NDArray[np.bool_]:
     """Which rollouts cross which gap segment within the horizon.
+
+    Args:
+        rollouts: the candidates.
+        gaps: the gaps.
+        backend: ``"numba"`` (:func:`~baselines.local_controllers.kernels.crossings_kernel`) or
+            ``"numpy"`` (this function's broadcast reference).
 
     Returns:
         (n_candidates, n_gaps) booleans.
@@ -166,6 +173,13 @@ def crossings(rollouts: Rollouts, gaps: Sequence[Gap]) -> NDArray[np.bool_]:
     n = len(rollouts)
     if not gaps:
         return np.zeros((n, 0), dtype=bool)
+    if backend == "numba":
+        x0, y0, _ = rollouts.start
+        a = np.ascontiguousarray(np.stack([g.a for g in gaps]), dtype=np.float64)
+        b = np.ascontiguousarray(np.stack([g.b for g in gaps]), dtype=np.float64)
+        xs = np.ascontiguousarray(rollouts.x, dtype=np.float64)
+        ys = np.ascontiguousarray(rollouts.y, dtype=np.float64)
+        return crossings_kernel(float(x0), float(y0), xs, ys, a, b)
     x0, y0, _ = rollouts.start
     px = np.concatenate([np.full((n, 1), x0), rollouts.x], axis=1)
     py = np.concatenate([np.full((n, 1), y0), rollouts.y], axis=1)

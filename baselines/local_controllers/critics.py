@@ -154,8 +154,14 @@ def footprint_clearance(
     field: DistanceField,
     dynamic_points: NDArray[np.float64],
     dynamic_inflation: float = 0.0,
+    *,
+    velocities: NDArray[np.float64] | None = None,
+    times: NDArray[np.float64] | None = None,
+    inflation_rate: float = 0.0,
 ) -> NDArray[np.float64]:
     """Clearance of the inflated footprint at a batch of poses (static field, dynamic points).
+
+    This is the readable reference of :func:`baselines.local_controllers.kernels.rollout_clearance`.
 
     Args:
         x: positions, any shape S.
@@ -163,8 +169,12 @@ def footprint_clearance(
         theta: headings, same shape.
         footprint: the footprint.
         field: static clearance field of the floor plan.
-        dynamic_points: (p, 2) world points of robots/workers from the lidar.
+        dynamic_points: (p, 2) world points of robots/workers from the lidar (or camera).
         dynamic_inflation: extra margin around dynamic points (they move), metres.
+        velocities: (p, 2) estimated point velocities; with ``times`` the points are predicted
+            to p + vel·t.
+        times: sample times broadcasting against ``x`` (e.g. (T,) for (n, T) poses), s.
+        inflation_rate: growth of the dynamic margin per second of prediction, m/s.
 
     Returns:
         Clearance (metres) with shape S; negative where the footprint overlaps an obstacle.
@@ -178,10 +188,20 @@ def footprint_clearance(
     ky = y[..., None] + k[:, 0] * s + k[:, 1] * c
     clear = np.minimum(clear, field.query(kx, ky).min(axis=-1))
     if dynamic_points.size:
-        d = rectangle_point_distance(
-            x, y, theta, dynamic_points, footprint.half_length, footprint.half_width
-        )
-        clear = np.minimum(clear, d - dynamic_inflation)
+        hl, hw = footprint.half_length, footprint.half_width
+        if times is None:
+            d = rectangle_point_distance(x, y, theta, dynamic_points, hl, hw)
+            return np.minimum(clear, d - dynamic_inflation)
+        tt = np.broadcast_to(np.asarray(times, dtype=np.float64), x.shape)[..., None]
+        vel = np.zeros_like(dynamic_points) if velocities is None else velocities
+        dx = dynamic_points[:, 0] + vel[:, 0] * tt - x[..., None]
+        dy = dynamic_points[:, 1] + vel[:, 1] * tt - y[..., None]
+        ax = np.abs(dx * c + dy * s) - hl
+        ay = np.abs(dy * c - dx * s) - hw
+        outside = np.hypot(np.maximum(ax, 0.0), np.maximum(ay, 0.0))
+        d = (outside + np.minimum(np.maximum(ax, ay), 0.0)).min(axis=-1)
+        margin = dynamic_inflation + inflation_rate * tt[..., 0]
+        clear = np.minimum(clear, d - margin)
     return clear
 
 

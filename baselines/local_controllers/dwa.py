@@ -7,9 +7,10 @@ One decision, vectorised over all candidates:
 1. U_S (eq 14): u ∈ [v_min, v_max], ω ∈ [−ω_max, ω_max].
 2. U_d (eq 16): u ∈ [u_c − a_brake·Δt, u_c + a_lin·Δt], ω ∈ [ω_c − α·Δt, ω_c + α·Δt]; sample
    n_u × n_ω (9 × 21) on U_S ∩ U_d.
-3. Roll every candidate out for T = 2 s at 0.1 s with :func:`acodwa_env.kinematics.unicycle_step`
-   (one broadcast call: constant-(u, ω) arcs are exact at every sample time), footprint clearance
-   against the static distance field and the dynamic lidar points.
+3. Roll every candidate out for T = 2 s at 0.1 s (exact constant-(u, ω) arcs), footprint
+   clearance against the static distance field and the dynamic points, predicted along their
+   tracked velocities (:mod:`~baselines.local_controllers.rollouts`; numba kernel by default,
+   numpy reference with ``backend="numpy"``).
 4. U_a (eq 15 corrected): u ≤ √(2·a_brake·d_free), d_free the arc length to the first contact;
    optionally |ω| ≤ √(2·α·φ_free) with φ_free = |ω|·t_hit. U = U_S ∩ U_a ∩ U_d (eq 17).
 5. Critic scores (eq 18 corrected), min-max (or sum) normalised over U, weighted sum
@@ -23,113 +24,28 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from acodwa_env.errors import ConfigError
-from acodwa_env.kinematics import DriveLimits, unicycle_step
+from acodwa_env.kinematics import DriveLimits
 from acodwa_env.policy import EpisodeContext
-from baselines.local_controllers.critics import (
-    CriticContext,
-    Footprint,
-    Rollouts,
-    footprint_clearance,
-    make_critic,
+from baselines.local_controllers.critics import CriticContext, Footprint, Rollouts, make_critic
+from baselines.local_controllers.objective import (
+    NOMINAL_WEIGHTS,
+    Decision,
+    WeightAdapter,
+    normalise,
+    smooth,
 )
+from baselines.local_controllers.rollouts import BACKENDS, RolloutEvaluator, rollout
 from baselines.local_controllers.scan import Scan, static_distance_field
 
-NOMINAL_WEIGHTS: dict[str, float] = {"heading": 0.45, "clearance": 0.30, "velocity": 0.25}
+MIN_SPAN: dict[str, float] = {"heading": 0.3, "clearance": 0.3}
 
-
-class WeightAdapter(Protocol):
-    """Replaces the objective weights each step (the improved ACO-DWA, eqs 19-22)."""
-
-    def reset(self, context: EpisodeContext) -> None:
-        """Clears per-episode state."""
-        ...
-
-    def update(
-        self,
-        *,
-        scan: Scan,
-        rollouts: Rollouts,
-        admissible: NDArray[np.bool_],
-        scores: Mapping[str, NDArray[np.float64]],
-        weights: Mapping[str, float],
-    ) -> tuple[dict[str, float], NDArray[np.bool_] | None]:
-        """Returns the weights to use now and an optional extra admissibility mask."""
-        ...
-
-
-@dataclass
-class Decision:
-    """One DWA decision.
-
-    Attributes:
-        v: chosen linear velocity, m/s.
-        w: chosen angular velocity, rad/s.
-        trajectory: (T+1, 2) predicted positions of the chosen candidate (start included).
-        n_candidates: sampled candidates.
-        n_admissible: |U| (eq 17).
-        weights: the (l, m, n, ...) weights used, by critic name.
-        breakdown: per critic, the chosen candidate's raw and normalised score.
-        recovery: None, ``"brake"`` (U empty) or ``"rotate"`` (stall escape).
-    """
-
-    v: float
-    w: float
-    trajectory: NDArray[np.float64]
-    n_candidates: int
-    n_admissible: int
-    weights: dict[str, float]
-    breakdown: dict[str, tuple[float, float]] = field(default_factory=dict)
-    recovery: str | None = None
-
-
-def rollout(
-    pose: Sequence[float], v: NDArray[np.float64], w: NDArray[np.float64], t: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Poses of constant-(v, ω) candidates at times ``t`` (exact arcs, one broadcast call).
-
-    Args:
-        pose: start (x, y, theta).
-        v: (n,) linear velocities.
-        w: (n,) angular velocities.
-        t: (T,) times after the start, s.
-
-    Returns:
-        x, y, theta arrays of shape (n, T).
-    """
-    return unicycle_step(pose[0], pose[1], pose[2], v[:, None], w[:, None], t[None, :])
-
-
-def normalise(term: NDArray[np.float64], mask: NDArray[np.bool_], mode: str) -> NDArray[np.float64]:
-    """Normalises a term over the admissible set (eq 18, ALGORITHMS §1.6).
-
-    Args:
-        term: (n,) raw scores.
-        mask: (n,) admissible candidates.
-        mode: ``"minmax"`` ((x − min)/(max − min), Fox) or ``"sum"`` (x/Σx, the §1.2 option).
-
-    Returns:
-        (n,) normalised scores, 0 outside ``mask`` and where the term does not discriminate.
-    """
-    out = np.zeros_like(term, dtype=np.float64)
-    vals = term[mask]
-    if vals.size == 0:
-        return out
-    if mode == "minmax":
-        lo, hi = float(vals.min()), float(vals.max())
-        if hi - lo > 1e-12:
-            out[mask] = (vals - lo) / (hi - lo)
-    else:
-        total = float(np.abs(vals).sum())
-        if total > 1e-12:
-            out[mask] = vals / total
-    return out
+__all__ = ["NOMINAL_WEIGHTS", "Decision", "DynamicWindowController", "normalise", "rollout"]
 
 
 class DynamicWindowController:
@@ -154,7 +70,15 @@ class DynamicWindowController:
         stall_time: seconds of stall (U empty or standing still) before rotating in place.
         inflation: footprint inflation, m.
         n_circles: circles covering the footprint.
-        dynamic_inflation: extra margin around dynamic lidar points, m.
+        dynamic_inflation: extra margin around dynamic points, m.
+        inflation_rate: growth of the dynamic margin per second of prediction, m/s.
+        predict_dynamic: move dynamic points along their estimated velocities in the rollout.
+        hard_speed_cap: remove candidates faster than ``speed_cap`` from U (the slowest row of
+            the window stays when braking cannot reach the cap in one step); the velocity
+            critic alone is a soft preference that the robot overrides at corners.
+        min_span: per critic, the smallest min-max denominator (see :func:`normalise`); default
+            heading 0.3 rad, clearance 0.3 m.
+        backend: ``"numba"`` (compiled kernel) or ``"numpy"`` (readable reference).
         heading_margin: see :class:`~baselines.local_controllers.critics.HeadingCritic`, m.
         lookahead: carrot distance along the path for the heading critic, m.
         heading_carrot: heading against a carrot ahead of each end pose (see HeadingCritic).
@@ -180,6 +104,11 @@ class DynamicWindowController:
         inflation: float = 0.05,
         n_circles: int = 3,
         dynamic_inflation: float = 0.05,
+        inflation_rate: float = 0.0,
+        predict_dynamic: bool = True,
+        hard_speed_cap: bool = True,
+        min_span: Mapping[str, float] | None = None,
+        backend: str = "numba",
         heading_margin: float = 0.5,
         lookahead: float = 1.5,
         heading_carrot: bool = False,
@@ -192,6 +121,8 @@ class DynamicWindowController:
             raise ConfigError(f"need 0 < rollout_dt <= horizon, got {rollout_dt}, {horizon}")
         if normalisation not in ("minmax", "sum"):
             raise ConfigError(f"normalisation must be 'minmax' or 'sum', got {normalisation!r}")
+        if backend not in BACKENDS:
+            raise ConfigError(f"backend must be one of {BACKENDS}, got {backend!r}")
         w = dict(NOMINAL_WEIGHTS if weights is None else weights)
         if not w or any(not (val >= 0 and math.isfinite(val)) for val in w.values()):
             raise ConfigError(f"critic weights must be finite and >= 0, got {w}")
@@ -211,6 +142,10 @@ class DynamicWindowController:
         self.stall_time = stall_time
         self.inflation, self.n_circles = inflation, n_circles
         self.dynamic_inflation = dynamic_inflation
+        self.inflation_rate, self.predict_dynamic = inflation_rate, predict_dynamic
+        self.backend, self.hard_speed_cap = backend, hard_speed_cap
+        self.min_span = dict(MIN_SPAN if min_span is None else min_span)
+        self.evaluator: RolloutEvaluator | None = None
         self.heading_margin = heading_margin
         self.lookahead = lookahead
         self.heading_carrot = heading_carrot
@@ -257,8 +192,7 @@ class DynamicWindowController:
         ws = np.linspace(w_lo, w_hi, self.n_w) if self.n_w > 1 else np.array([w_c])
         if self.n_w > 1 and w_lo < 0.0 < w_hi:  # keep an exactly straight candidate
             ws[np.argmin(np.abs(ws))] = 0.0
-        vv, ww = np.meshgrid(vs, ws, indexing="ij")
-        return vv.ravel(), ww.ravel()
+        return np.repeat(vs, ws.size), np.tile(ws, vs.size)
 
     def evaluate(
         self, pose: Sequence[float], v: NDArray[np.float64], w: NDArray[np.float64], scan: Scan
@@ -266,29 +200,13 @@ class DynamicWindowController:
         """Rolls out candidates and computes their clearance, t_hit and d_free (eq 15)."""
         if self.field is None:
             raise RuntimeError("call reset(context) before using the controller")
-        x, y, th = rollout(pose, v, w, self.t)
-        clear = footprint_clearance(
-            x, y, th, self.footprint, self.field, scan.dynamic_points, self.dynamic_inflation
-        )
-        # Already in contact (pushed, or a worker walked into us): a candidate only "hits" when
-        # it goes deeper than now, so that motions that free the robot stay admissible.
-        c0 = float(
-            footprint_clearance(
-                np.array([float(pose[0])]),
-                np.array([float(pose[1])]),
-                np.array([float(pose[2])]),
-                self.footprint,
-                self.field,
-                scan.dynamic_points,
-                self.dynamic_inflation,
-            )[0]
-        )
-        hit = clear <= min(0.0, c0 - 0.01)
-        any_hit = hit.any(axis=1)
-        t_hit = np.where(any_hit, self.t[np.argmax(hit, axis=1)], np.inf)
-        d_free = np.where(any_hit, np.abs(v) * np.where(any_hit, t_hit, 0.0), np.inf)
-        start = (float(pose[0]), float(pose[1]), float(pose[2]))
-        return Rollouts(v, w, self.t, x, y, th, start, clear, clear.min(axis=1), t_hit, d_free)
+        if self.evaluator is None or self.evaluator.field is not self.field:
+            self.evaluator = RolloutEvaluator(
+                self.footprint, self.field, self.t, dynamic_inflation=self.dynamic_inflation,
+                inflation_rate=self.inflation_rate, backend=self.backend,
+            )  # fmt: skip
+        vel = scan.dynamic_velocities if self.predict_dynamic else None
+        return self.evaluator(pose, v, w, scan.dynamic_points, vel)
 
     def admissible(self, r: Rollouts) -> NDArray[np.bool_]:
         """U_a (eq 15 corrected, with one control period of reaction).
@@ -357,6 +275,10 @@ class DynamicWindowController:
             free = ok & ~np.isfinite(r.t_hit)
             if free.any():
                 ok = free
+        if self.hard_speed_cap and speed_cap is not None:  # a limit, not only a soft term
+            capped = ok & (v <= max(float(speed_cap), float(v.min())) + 1e-9)
+            if capped.any():
+                ok = capped
         weights = dict(self.weights)
         if self.weight_adapter is not None:
             adapted, extra = self.weight_adapter.update(
@@ -368,11 +290,14 @@ class DynamicWindowController:
         n_ok = int(ok.sum())
         if n_ok == 0:
             return self._recover(pose, v_c, w_c, target, r, weights)
-        norm = {k: normalise(s, ok, self.normalisation) for k, s in scores.items()}
+        norm = {
+            k: normalise(s, ok, self.normalisation, self.min_span.get(k, 0.0))
+            for k, s in scores.items()
+        }
         g = sum(weights.get(k, 0.0) * norm[k] for k in norm)
         g = np.asarray(g, dtype=np.float64)
         if self.smoothing:
-            g = self._smooth(g, ok)
+            g = smooth(g, ok, self.n_v, self.n_w)
         g = np.where(ok, g, -np.inf)
         best = int(np.argmax(g))
         vb, wb = float(v[best]), float(w[best])
@@ -385,15 +310,6 @@ class DynamicWindowController:
         breakdown = {k: (float(scores[k][best]), float(norm[k][best])) for k in scores}
         self.last = Decision(vb, wb, traj, len(r), n_ok, weights, breakdown)
         return self.last
-
-    def _smooth(self, g: NDArray[np.float64], ok: NDArray[np.bool_]) -> NDArray[np.float64]:
-        """3 × 3 box mean of G over admissible neighbours on the (u, ω) grid (eq 18's σ)."""
-        gg = np.where(ok, g, 0.0).reshape(self.n_v, self.n_w)
-        cnt = ok.astype(np.float64).reshape(self.n_v, self.n_w)
-        pg, pc = np.pad(gg, 1), np.pad(cnt, 1)
-        sg = sum(pg[i : i + self.n_v, j : j + self.n_w] for i in range(3) for j in range(3))
-        sc = sum(pc[i : i + self.n_v, j : j + self.n_w] for i in range(3) for j in range(3))
-        return (sg / np.maximum(sc, 1.0)).ravel()
 
     def _recover(
         self,

@@ -81,7 +81,10 @@ class Scan:
         hit: (n_rays,) True where the ray hit something (range < max_range - margin).
         points: (n_hits, 2) world-frame hit points.
         static: (n_hits,) True where the point lies on the static map.
-        dynamic_points: (n_dyn, 2) world-frame points that are not on the static map.
+        dynamic_points: (n_dyn, 2) world-frame points that are not on the static map (lidar,
+            camera, or both; see :mod:`baselines.local_controllers.obstacles`).
+        dynamic_velocities: (n_dyn, 2) estimated velocity of each dynamic point (the obstacle
+            tracker's), or None (treated as standing still).
     """
 
     pose: tuple[float, float, float]
@@ -91,6 +94,7 @@ class Scan:
     points: NDArray[np.float64]
     static: NDArray[np.bool_]
     dynamic_points: NDArray[np.float64]
+    dynamic_velocities: NDArray[np.float64] | None = None
 
 
 @dataclass(frozen=True)
@@ -224,20 +228,13 @@ def cluster_obstacles(
     stat = np.zeros(order.size, dtype=bool)
     stat[ok] = scan.static[point_idx[order[ok]]]
 
-    groups: list[list[int]] = []
-    current: list[int] = []
-    for k in range(order.size):
-        if not ok[k]:
-            if current:
-                groups.append(current)
-            current = []
-            continue
-        if current and (abs(rng[k] - rng[current[-1]]) > jump or stat[k] != stat[current[-1]]):
-            groups.append(current)
-            current = []
-        current.append(k)
-    if current:
-        groups.append(current)
+    # a cluster breaks at a ray without a return, a range jump or a static/dynamic change
+    idx = np.flatnonzero(ok)
+    if idx.size:
+        brk = (np.diff(idx) > 1) | (np.abs(np.diff(rng[idx])) > jump) | (np.diff(stat[idx]) != 0)
+        groups = [g.tolist() for g in np.split(idx, np.flatnonzero(brk) + 1)]
+    else:
+        groups = []
     full_ring = fov >= 2 * math.pi - 1e-6 and order.size == scan.ranges.size
     if full_ring and len(groups) > 1 and groups[0][0] == 0 and groups[-1][-1] == order.size - 1:
         a, b = groups[-1][-1], groups[0][0]

@@ -22,7 +22,8 @@ from acodwa_env.errors import ConfigError
 from acodwa_env.kinematics import DriveLimits
 from acodwa_env.policy import EpisodeContext
 from baselines.local_controllers.critics import Footprint, rectangle_point_distance
-from baselines.local_controllers.dwa import Decision, rollout
+from baselines.local_controllers.objective import Decision
+from baselines.local_controllers.rollouts import rollout
 from baselines.local_controllers.scan import Scan
 
 

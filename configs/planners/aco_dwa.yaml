@@ -17,9 +17,18 @@ local_controller:
     normalisation: minmax
     smoothing: false
     c_max: 1.5
+    dynamic_inflation: 0.1   # margin around dynamic points, m
+    inflation_rate: 0.05     # + this per second of prediction (tracked velocities)
 weights:
   name: aco_gap
   params: {k_th: 3, sigma: 0.3, a: 0.6, b: 0.4, rho_g: 0.2, tau0_g: 0.5, eps: 0.1,
            eq22_mode: literal_guarded, w_open: [0.45, 0.30, 0.25], w_caution: [0.25, 0.60, 0.15],
            hard_gap_filter: false, sensing_range: 3.0}
-navigation: {lookahead: 1.5, replan_block_time: 3.0}
+navigation:
+  lookahead: 1.5
+  replan_block_time: 3.0
+  prune_margin: null    # 0.45 follows the line-of-sight-pruned path: faster on A*, unstable on ACO paths
+  corner_margin: 1.0    # corner speed applies 1 m before the vertex
+  obstacle_source: lidar  # lidar | camera | fused
+  track_obstacles: true # nearest-neighbour velocity estimates of dynamic clusters
+  traffic: null         # {bias: 0.8, yield_distance: 3.0} turns keep-right + yield on (worse here, see docs)

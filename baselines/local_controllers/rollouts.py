@@ -1,0 +1,125 @@
+"""Candidate rollouts of the DWA: exact arcs, footprint clearance, t_hit and d_free (eq 15).
+
+Two interchangeable backends compute the same
+:class:`~baselines.local_controllers.critics.Rollouts`:
+
+- ``"numpy"``: the readable reference, :func:`rollout` (one broadcast
+  :func:`acodwa_env.kinematics.unicycle_step` call) with
+  :func:`~baselines.local_controllers.critics.footprint_clearance`;
+- ``"numba"`` (default): :func:`~baselines.local_controllers.kernels.rollout_clearance`, the same
+  loops compiled, about 10-20x less CPU per decision.
+
+Dynamic points may carry velocities (the obstacle tracker's estimates): they are predicted to
+p + vel·t at each rollout sample, with a margin ``inflation + inflation_rate·t``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from acodwa_env.grid import DistanceField
+from acodwa_env.kinematics import unicycle_step
+from baselines.local_controllers import kernels
+from baselines.local_controllers.critics import Footprint, Rollouts, footprint_clearance
+
+BACKENDS = ("numba", "numpy")
+
+
+def rollout(
+    pose: Sequence[float], v: NDArray[np.float64], w: NDArray[np.float64], t: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Poses of constant-(v, ω) candidates at times ``t`` (exact arcs, one broadcast call).
+
+    Args:
+        pose: start (x, y, theta).
+        v: (n,) linear velocities.
+        w: (n,) angular velocities.
+        t: (T,) times after the start, s.
+
+    Returns:
+        x, y, theta arrays of shape (n, T).
+    """
+    return unicycle_step(pose[0], pose[1], pose[2], v[:, None], w[:, None], t[None, :])
+
+
+class RolloutEvaluator:
+    """Rolls candidates out and measures their clearance against the map and dynamic points.
+
+    Args:
+        footprint: the inflated robot footprint.
+        field: the static distance field of the floor plan.
+        t: (T,) rollout sample times, s.
+        dynamic_inflation: margin around dynamic points at t = 0, m.
+        inflation_rate: growth of that margin per second of prediction, m/s.
+        backend: ``"numba"`` or ``"numpy"``.
+    """
+
+    def __init__(
+        self,
+        footprint: Footprint,
+        field: DistanceField,
+        t: NDArray[np.float64],
+        *,
+        dynamic_inflation: float = 0.05,
+        inflation_rate: float = 0.0,
+        backend: str = "numba",
+    ) -> None:
+        self.footprint, self.field, self.t = footprint, field, np.asarray(t, dtype=np.float64)
+        self.dynamic_inflation, self.inflation_rate = dynamic_inflation, inflation_rate
+        self.backend = backend
+        self._values = kernels.as_float_field(field.values)
+        self._offsets = np.ascontiguousarray(footprint.offsets, dtype=np.float64)
+        self._probes = np.ascontiguousarray(footprint.corners, dtype=np.float64)
+
+    def __call__(
+        self,
+        pose: Sequence[float],
+        v: NDArray[np.float64],
+        w: NDArray[np.float64],
+        points: NDArray[np.float64],
+        velocities: NDArray[np.float64] | None = None,
+    ) -> Rollouts:
+        """The :class:`Rollouts` of candidates (v, w) from ``pose``.
+
+        A candidate "hits" where its clearance is <= 0; when the robot is already in contact
+        (pushed, or a worker walked into it) only going deeper than now counts, so that motions
+        that free the robot stay admissible.
+        """
+        x0, y0, th0 = float(pose[0]), float(pose[1]), float(pose[2])
+        pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+        vel = (
+            np.zeros_like(pts)
+            if velocities is None
+            else np.ascontiguousarray(velocities, dtype=np.float64).reshape(-1, 2)
+        )
+        fp = self.footprint
+        if self.backend == "numba":
+            x, y, th, clear, c0 = kernels.rollout_clearance(
+                x0, y0, th0, np.ascontiguousarray(v, dtype=np.float64),
+                np.ascontiguousarray(w, dtype=np.float64), self.t, self._offsets, fp.radius,
+                self._probes, fp.half_length, fp.half_width, self._values,
+                float(self.field.origin[0]), float(self.field.origin[1]),
+                float(self.field.resolution), pts, vel, float(self.dynamic_inflation),
+                float(self.inflation_rate),
+            )  # fmt: skip
+        else:
+            x, y, th = rollout((x0, y0, th0), v, w, self.t)
+            kw = {"velocities": vel, "inflation_rate": self.inflation_rate}
+            clear = footprint_clearance(
+                x, y, th, fp, self.field, pts, self.dynamic_inflation, times=self.t, **kw
+            )
+            c0 = float(
+                footprint_clearance(
+                    np.array([x0]), np.array([y0]), np.array([th0]), fp, self.field, pts,
+                    self.dynamic_inflation, times=np.zeros(1), **kw,
+                )[0]
+            )  # fmt: skip
+        hit = clear <= min(0.0, c0 - 0.01)
+        any_hit = hit.any(axis=1)
+        t_hit = np.where(any_hit, self.t[np.argmax(hit, axis=1)], np.inf)
+        d_free = np.where(any_hit, np.abs(v) * np.where(any_hit, t_hit, 0.0), np.inf)
+        return Rollouts(v, w, self.t, x, y, th, (x0, y0, th0), clear, clear.min(axis=1), t_hit,
+                        d_free)  # fmt: skip
