@@ -3,7 +3,9 @@
 Generates frames with 1-3 unoccluded obstacles (robot, worker, cart) up to 8 m away under
 three condition levels (nominal, hard, extreme: lighting gain, response gamma, uneven light,
 cast shadows, sensor noise, blur), runs the whole pipeline on each and prints Markdown tables:
-recall, precision, median position error within 5 m, classification accuracy, time per frame.
+recall, precision, median position error within 5 m, classification accuracy, time per frame
+(median per-frame ``time.process_time()`` CPU time and wall time, with the expected view cached
+and with it rendered).
 
 Usage::
 
@@ -115,20 +117,24 @@ def run_level(level: str, n_frames: int, seed: int) -> dict[str, float]:
     errs: list[float] = []
     times: list[float] = []
     times_total: list[float] = []
+    cpu: list[float] = []
+    cpu_total: list[float] = []
     for _ in range(n_frames):
         sample = sample_frame(perc, open_view, rng)
         if sample is None:
             continue
         pose, objs = sample
         fr = perc.render(pose, objs, rng, sample_lighting(level, rng))
-        perc.renderer._cache_key = None  # time the expected-view render too (new pose)
-        t0 = time.perf_counter()
+        perc.clear_cache()  # time the expected-view render too (as for a new pose)
+        t0, c0 = time.perf_counter(), time.process_time()
         dets, _ = perc.detect_stages(fr.image, pose)
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         perc.detect_stages(fr.image, pose)  # same pose again: expected view cached
-        t2 = time.perf_counter()
+        t2, c2 = time.perf_counter(), time.process_time()
         times_total.append(1e3 * (t1 - t0))
         times.append(1e3 * (t2 - t1))
+        cpu_total.append(1e3 * (c1 - c0))
+        cpu.append(1e3 * (c2 - c1))
         n_true += len(objs)
         n_det += len(dets)
         used: set[int] = set()
@@ -154,6 +160,8 @@ def run_level(level: str, n_frames: int, seed: int) -> dict[str, float]:
         "accuracy": n_cls / max(n_hit, 1),
         "ms_pipeline": statistics.median(times),
         "ms_with_render": statistics.median(times_total),
+        "cpu_pipeline": statistics.median(cpu),
+        "cpu_with_render": statistics.median(cpu_total),
     }
 
 
@@ -219,14 +227,15 @@ def main() -> None:
         save_figures(args.figures)
         return
     print("| level | frames | objects | recall | precision | median err <= 5 m (m) | "
-          "class. acc. | ms/frame pipeline | ms/frame incl. expected view |")  # fmt: skip
+          "class. acc. | pipeline ms CPU / wall | incl. expected view ms CPU / wall |")  # fmt: skip
     print("|---|---|---|---|---|---|---|---|---|")
     for level in args.levels:
         r = run_level(level, args.frames, args.seed)
         print(
             f"| {level} | {r['frames']} | {r['objects']} | {r['recall']:.3f} | "
             f"{r['precision']:.3f} | {r['median_err_5m']:.3f} | {r['accuracy']:.3f} | "
-            f"{r['ms_pipeline']:.1f} | {r['ms_with_render']:.1f} |",
+            f"{r['cpu_pipeline']:.1f} / {r['ms_pipeline']:.1f} | "
+            f"{r['cpu_with_render']:.1f} / {r['ms_with_render']:.1f} |",
             flush=True,
         )
     print("\nlevels (gain, response gamma, max gradient, max shadow, noise sigma, blur sigma):")

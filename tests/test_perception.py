@@ -195,3 +195,43 @@ def test_empty_template_set():
         TemplateSet(("robot",), np.zeros((0, 4), np.float32), np.zeros(0, np.int64), np.zeros(1))
     with pytest.raises(ConfigError, match="TemplateSet"):
         Perception(OPEN, templates=[])
+
+
+def test_frame_error_is_in_project_hierarchy():
+    from acodwa_env.errors import AcodwaError
+
+    assert issubclass(FrameError, AcodwaError) and issubclass(FrameError, ValueError)
+    with pytest.raises(AcodwaError):
+        check_frame(np.zeros((2, 2), np.float32), (2, 2))
+
+
+def test_merged_blob_is_split(perception):
+    # a worker standing behind a robot: their silhouettes touch in the image (one blob)
+    objs = [
+        make_object("robot", POSE[0] + 2.8, POSE[1], 0.3),
+        make_object("worker", POSE[0] + 6.5, POSE[1] + 0.1, 0.0),
+    ]
+    fr = perception.render(POSE, objs, np.random.default_rng(3), LightingConfig(shadows=False))
+    dets, seg = perception.detect_stages(fr.image, POSE)
+    assert len(seg.blobs) == 1
+    got = sorted(d.class_name for d in dets)
+    assert got == ["robot", "worker"]
+    for o in objs:
+        assert min(math.hypot(d.x - o[0], d.y - o[1]) for d in dets) < 0.75
+
+
+def test_off_centre_worker_position(perception):
+    # near the image edge the tilted camera makes upright obstacles lean; the level-view
+    # contact analysis keeps the range right
+    truth = make_object("worker", POSE[0] + 4.5, POSE[1] + 2.2, 0.0)
+    dets = perception.observe(POSE, [truth], np.random.default_rng(4))
+    assert len(dets) == 1 and dets[0].class_name == "worker"
+    assert math.hypot(dets[0].x - truth[0], dets[0].y - truth[1]) < 0.3
+
+
+def test_expected_view_cache(perception):
+    a = perception.expected(POSE)
+    assert perception.expected(POSE) is a
+    perception.clear_cache()
+    b = perception.expected(POSE)
+    assert b is not a and np.array_equal(a[0], b[0])

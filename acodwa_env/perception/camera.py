@@ -39,6 +39,10 @@ class PinholeCamera:
         ca, sa = math.cos(self.alpha), math.sin(self.alpha)
         # Columns: camera x, y, z axes expressed in the (level) robot frame.
         self.R = np.array([[0.0, -sa, ca], [-1.0, 0.0, 0.0], [0.0, -ca, -sa]])
+        #: Homographies between this image and the *level* view with the same intrinsics (the
+        #: camera rotated up by the tilt): there every world vertical is an image column.
+        self.level_to_image = self.level_homography(self.f, self.cx, self.cy)
+        self.image_to_level = np.linalg.inv(self.level_to_image)
 
     @property
     def K(self) -> NDArray[np.float64]:
@@ -133,9 +137,32 @@ class PinholeCamera:
         kv = np.array([[f_v, 0.0, cx_v], [0.0, f_v, cy_v], [0.0, 0.0, 1.0]])
         return self.K @ rot @ np.linalg.inv(kv)
 
+    def to_level(
+        self, u: ArrayLike, v: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Image pixels (u, v) to the level view (same focal length and principal point)."""
+        return _apply_h(self.image_to_level, u, v)
+
+    def from_level(
+        self, ul: ArrayLike, vl: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Level-view pixels back to this (tilted) image."""
+        return _apply_h(self.level_to_image, ul, vl)
+
     def to_world(self, pose: ArrayLike, local: ArrayLike) -> NDArray[np.float64]:
         """Robot-frame (X, Y) points to world (x, y) given the robot ``pose`` (x, y, theta)."""
         x, y, th = (float(c) for c in np.asarray(pose, dtype=np.float64).reshape(3))
         p = np.asarray(local, dtype=np.float64).reshape(-1, 2)
         c, s = math.cos(th), math.sin(th)
         return np.stack([x + c * p[:, 0] - s * p[:, 1], y + s * p[:, 0] + c * p[:, 1]], axis=1)
+
+
+def _apply_h(
+    hom: NDArray[np.float64], u: ArrayLike, v: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    u = np.asarray(u, dtype=np.float64)
+    v = np.asarray(v, dtype=np.float64)
+    w = hom[2, 0] * u + hom[2, 1] * v + hom[2, 2]
+    return (hom[0, 0] * u + hom[0, 1] * v + hom[0, 2]) / w, (
+        hom[1, 0] * u + hom[1, 1] * v + hom[1, 2]
+    ) / w

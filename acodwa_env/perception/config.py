@@ -141,6 +141,9 @@ class PipelineConfig(_Frozen):
     shadow_ratio_cv: float = Field(
         0.06, ge=0, le=1, description="local ratio variation below which a dark pixel is shade"
     )
+    shadow_grow: int = Field(
+        3, ge=0, le=50, description="dilation steps growing shade into darker floor, px"
+    )
     open_ksize: int = Field(3, ge=1, le=15, description="morphological opening kernel, px")
     close_ksize: int = Field(5, ge=1, le=25, description="morphological closing kernel, px")
     vclose_ksize: int = Field(
@@ -148,6 +151,21 @@ class PipelineConfig(_Frozen):
     )
     min_area: int = Field(40, ge=1, le=100_000, description="smallest blob kept, px")
     zeta0: float = Field(0.55, ge=-1, le=1, description="cosine-similarity threshold zeta_0 (eq 8)")
+    split_depth: int = Field(
+        2, ge=0, le=4, description="levels of recursive splitting of merged blobs (0: off)"
+    )
+    split_penalty: float = Field(
+        0.08, ge=0, le=1, description="score cost of each extra part when splitting a blob"
+    )
+    split_above: float = Field(
+        0.8, ge=-1, le=1, description="blobs matching a template this well are not split"
+    )
+    nms_radius: float = Field(
+        0.45, ge=0, le=5, description="of detections closer than this, the best zeta stays, m"
+    )
+    split_max_cuts: int = Field(
+        3, ge=1, le=16, description="cut candidates tried per direction and blob"
+    )
     keep_unmatched: bool = Field(
         False, description="report blobs below zeta_0 as class 'unknown' instead of dropping"
     )

@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 from acodwa_env.errors import ConfigError
 from acodwa_env.layouts.loaders import Layout
 from acodwa_env.perception.config import CameraConfig, LightingConfig, PipelineConfig, make_config
-from acodwa_env.perception.scene import CLASSES
+from acodwa_env.perception.scene import CLASS_SIZES, CLASSES
 
 #: Columns of one observation slot (see :func:`encode_detections`).
 OBS_COLUMNS: tuple[str, ...] = ("range", "bearing", *(f"is_{c}" for c in CLASSES), "valid")
@@ -87,6 +87,11 @@ class Perception:
         self.templates = templates
         self.renderer = Renderer(layout, self.camera_config, shelf_height=shelf_height)
         self.camera = self.renderer.camera
+        #: Poses whose expected views are kept (see :meth:`expected`).
+        self.expected_cache_size = 8
+        self._expected_cache: dict[tuple[float, float, float], Any] = {}
+        # centre minus near-surface range of the top of each class (worker: head radius)
+        self._top_offset = np.array([0.5 * min(CLASS_SIZES[c][:2]) * 0.45 for c in CLASSES])
 
     def render(
         self,
@@ -114,42 +119,203 @@ class Perception:
         """
         return self.detect_stages(frame, robot_pose)[0]
 
+    def expected(self, robot_pose: ArrayLike) -> tuple[NDArray[np.uint8], NDArray[np.bool_], Any]:
+        """The expected view of ``robot_pose``, its floor mask and its denoised copy.
+
+        All three depend on the pose only (the map is static), so they are computed once per
+        pose and kept for the last :attr:`expected_cache_size` poses (exact poses, no
+        bucketing: a pose a centimetre away renders its own view).
+        """
+        from acodwa_env.perception.pipeline import denoise
+        from acodwa_env.perception.render import _pose_key
+
+        key = _pose_key(robot_pose)
+        hit = self._expected_cache.get(key)
+        if hit is None:
+            cfg = self.pipeline_config
+            exp = self.renderer.expected_view(key)
+            hit = (
+                exp,
+                self.renderer.expected_floor(key),
+                denoise(exp, cfg.median_ksize, cfg.mean_ksize),
+            )
+            if len(self._expected_cache) >= self.expected_cache_size:
+                self._expected_cache.pop(next(iter(self._expected_cache)))
+            self._expected_cache[key] = hit
+        return hit
+
+    def clear_cache(self) -> None:
+        """Forgets the cached expected views (the next frame of a pose renders it again)."""
+        self._expected_cache.clear()
+        self.renderer._cache_key = None
+
     def detect_stages(self, frame: NDArray[np.uint8], robot_pose: ArrayLike) -> tuple[list, Any]:
         """Like :meth:`detect`, also returning the :class:`Segmentation` intermediates."""
         from acodwa_env.perception.pipeline import check_frame, segment
-        from acodwa_env.perception.templates import contact_points, edge_feature
 
         frame = check_frame(frame, self.camera_config.shape)
-        expected = self.renderer.expected_view(robot_pose)
-        floor = self.renderer.expected_floor(robot_pose)
+        expected, floor, bg = self.expected(robot_pose)
         cfg = self.pipeline_config
-        seg = segment(frame, expected, cfg, floor)
+        seg = segment(frame, expected, cfg, floor, bg)
         pose = np.asarray(robot_pose, dtype=np.float64).reshape(3)
         out: list[Detection] = []
         for blob in seg.blobs:
-            feat = edge_feature(seg.denoised, blob, self.camera, cfg.clahe_clip)
-            pts = contact_points(blob, self.camera)
-            if feat is None or pts.size == 0:
+            hyps = self._explain(seg.denoised, blob, cfg.split_depth, False)[0]
+            if not hyps and cfg.keep_unmatched:
+                hyps = self._hypothesis(seg.denoised, blob, False, unmatched=True)
+            for hyp in hyps:
+                det = self._detection(pose, hyp)
+                if det is not None:
+                    out.append(det)
+        return _suppress(out, cfg.nms_radius), seg
+
+    # ------------------------------------------------------------------ blob interpretation
+    def _hypothesis(
+        self, image: NDArray[np.uint8], blob: Any, occluded: bool, unmatched: bool = False
+    ) -> list[_Hyp]:
+        """``[hypothesis]`` if eq (8) accepts the blob (or ``unmatched``), else []."""
+        from acodwa_env.perception.templates import (
+            apparent_height,
+            contact_points,
+            edge_feature,
+            level_profile,
+        )
+
+        prof = level_profile(blob, self.camera)
+        if prof is None:
+            return []
+        feat = edge_feature(image, blob, self.camera, self.pipeline_config.clahe_clip, prof)
+        pts = contact_points(blob, self.camera, prof)
+        if feat is None or pts.size == 0:
+            return []
+        # a part whose base is hidden behind the part below it has no size cue at its base
+        height = None if occluded else apparent_height(prof, self.camera)
+        ci, zeta = self.templates.classify(feat, self.pipeline_config.zeta0, height)
+        if ci < 0 and not unmatched:
+            return []
+        return [_Hyp(blob, ci, zeta, pts, prof, occluded)]
+
+    def _explain(
+        self, image: NDArray[np.uint8], blob: Any, depth: int, occluded: bool, top: bool = True
+    ) -> tuple[list[_Hyp], float]:
+        """The best interpretation of a blob: itself, or recursively split into obstacles.
+
+        Obstacles that touch in the image (one behind and above another, side by side, or
+        joined by a shadow) form one blob, which matches no template or only one of them.
+        Cut candidates are level-view columns where the blob's ground contact or top jumps
+        and image rows where its width (in level-view columns) jumps; the interpretation
+        score is the area-weighted ``zeta`` of the accepted parts (0 for a part eq (8)
+        rejects) minus ``split_penalty`` per extra part.
+
+        Returns:
+            The hypotheses and the score.
+        """
+        whole = self._hypothesis(image, blob, occluded)
+        best, score = whole, (whole[0].zeta if whole else 0.0)
+        if depth <= 0 or blob.area < 2 * self.pipeline_config.min_area:
+            return best, score
+        # the top level splits weak matches too (a merged blob often resembles one of its
+        # obstacles), the parts only when they barely pass eq (8) (zeta < zeta_0 + 0.1)
+        limit = self.pipeline_config.split_above if top else self.pipeline_config.zeta0 + 0.1
+        if whole and whole[0].zeta >= limit:
+            return best, score
+        pen = self.pipeline_config.split_penalty
+        for a, b, stacked in self._cuts(blob):
+            ha, sa = self._explain(image, a, depth - 1, occluded or stacked, False)
+            if not ha:
                 continue
-            ci, zeta = self.templates.classify(feat, cfg.zeta0)
-            if ci < 0 and not cfg.keep_unmatched:
+            hb, sb = self._explain(image, b, depth - 1, occluded, False)
+            if not hb:
                 continue
-            near = pts.mean(axis=0)
-            rng_near = float(np.hypot(*near))
-            offset = float(self.templates.centre_offset[ci]) if ci >= 0 else 0.0
-            centre = near * (rng_near + offset) / max(rng_near, 1e-9)
-            dist = float(np.hypot(*centre))
-            if dist > self.camera_config.max_range:
-                continue
-            wx, wy = self.camera.to_world(pose, centre)[0]
-            name = self.templates.classes[ci] if ci >= 0 else "unknown"
-            bearing = math.atan2(centre[1], centre[0])
-            bbox = (blob.x, blob.y, blob.w, blob.h)
-            out.append(
-                Detection(float(wx), float(wy), name, zeta, dist, bearing, bbox, blob.truncated)
+            s = (a.area * sa + b.area * sb) / blob.area - pen * (len(ha) + len(hb) - 1)
+            if s > score:
+                best, score = ha + hb, s
+        return best, score
+
+    def _cuts(self, blob: Any) -> list[tuple[Any, Any, bool]]:
+        """``(part a, part b, stacked)`` from the strongest cut candidates.
+
+        ``stacked``: a horizontal cut; ``a`` is then the upper part, whose base is hidden.
+        """
+        from acodwa_env.perception.pipeline import make_blob
+        from acodwa_env.perception.templates import level_profile
+
+        cfg = self.pipeline_config
+        prof = level_profile(blob, self.camera)
+        if prof is None or prof.count.size < 3:
+            return []
+        hmax = float(prof.height.max())
+        if hmax < 6:
+            return []
+        ys, xs = np.nonzero(blob.mask)
+        sides: list[tuple[NDArray[np.bool_], bool]] = []
+        # vertical cuts: the bottom or the top jumps between neighbouring level columns
+        bot, top = prof.bottom, prof.top
+        n = bot.size
+        if n >= 6:
+            c = np.arange(2, n - 2)
+            jump = np.maximum(
+                np.abs(bot[c + 1] - bot[c - 2]) / hmax, np.abs(top[c + 1] - top[c - 2]) / hmax
             )
-        out.sort(key=lambda d: d.distance)
-        return out, seg
+            jump = np.minimum(jump, 2.0)
+            for k in _peaks(jump, 0.15, cfg.split_max_cuts):
+                sides.append((prof.ul < prof.col0 + c[k] + 0.5, False))
+        # horizontal cuts: the width of the rows jumps (stacked obstacles); the tilt keeps
+        # image rows horizontal, so rows are cut in the image, widths measured in level columns
+        if blob.h >= 8:
+            lo = np.full(blob.h, np.inf)
+            hi = np.full(blob.h, -np.inf)
+            np.minimum.at(lo, ys, prof.ul)
+            np.maximum.at(hi, ys, prof.ul)
+            width = hi - lo + 1.0
+            r = np.arange(3, blob.h - 3)
+            wa, wb = width[r - 3], width[r + 3]
+            ratio = np.maximum(wa, wb) / np.maximum(np.minimum(wa, wb), 1.0)
+            score = np.log(np.maximum(ratio, 1.0))
+            for k in _peaks(score, 0.4, cfg.split_max_cuts):
+                sides.append((ys < r[k], True))
+        out = []
+        for side, stacked in sides:
+            parts = []
+            for sel in (side, ~side):
+                m = np.zeros(blob.mask.shape, np.uint8)
+                m[ys[sel], xs[sel]] = 1
+                m = _largest_component(m)
+                if int(m.sum()) < cfg.min_area:
+                    break
+                parts.append(make_blob(m.astype(bool), blob.x, blob.y, self.camera_config.shape))
+            if len(parts) == 2:
+                out.append((parts[0], parts[1], stacked))
+        return out
+
+    def _detection(self, pose: NDArray[np.float64], hyp: _Hyp) -> Detection | None:
+        ci = hyp.ci
+        near = hyp.pts.mean(axis=0)
+        rng_near = float(np.hypot(*near))
+        offset = float(self.templates.centre_offset[ci]) if ci >= 0 else 0.0
+        centre = near * (rng_near + offset) / max(rng_near, 1e-9)
+        name = self.templates.classes[ci] if ci >= 0 else "unknown"
+        tall = CLASS_SIZES[name][2] - self.camera.H if name in CLASS_SIZES else 0.0
+        if hyp.occluded and tall > 0.5:
+            # base hidden: range from the top of an obstacle of known height (level view:
+            # the top at height z and forward distance X is imaged at c_y - f (z - H) / X)
+            prof = hyp.prof
+            v_top = float(np.min(prof.top))
+            if v_top < self.camera.cy - 1.0:
+                x_cam = self.camera.f * tall / (self.camera.cy - v_top)
+                u_mid = prof.col0 + 0.5 * prof.count.size
+                lateral = -(u_mid - self.camera.cx) / self.camera.f * x_cam
+                fwd = x_cam + self.camera_config.mount_forward
+                r_top = math.hypot(fwd, lateral)
+                centre = np.array([fwd, lateral]) * (r_top + self._top_offset[ci]) / r_top
+        dist = float(np.hypot(*centre))
+        if dist > self.camera_config.max_range:
+            return None
+        wx, wy = self.camera.to_world(pose, centre)[0]
+        bearing = math.atan2(centre[1], centre[0])
+        b = hyp.blob
+        bbox = (b.x, b.y, b.w, b.h)
+        return Detection(float(wx), float(wy), name, hyp.zeta, dist, bearing, bbox, b.truncated)
 
     def observe(
         self,
@@ -172,6 +338,57 @@ class Perception:
         """
         frame = self.render(robot_pose, objects, rng, lighting)
         return self.detect(frame.image, robot_pose)
+
+
+@dataclass(frozen=True)
+class _Hyp:
+    """One accepted interpretation of a (part of a) blob."""
+
+    blob: Any
+    ci: int
+    zeta: float
+    pts: NDArray[np.float64]
+    prof: Any
+    occluded: bool
+
+
+def _suppress(dets: list[Detection], radius: float) -> list[Detection]:
+    """Non-maximum suppression: of detections closer than ``radius``, the best zeta stays.
+
+    Two obstacles cannot stand closer than their footprints allow, so such pairs are one
+    obstacle explained twice (e.g. by a split and by a part of it). Returns nearest first.
+    """
+    kept: list[Detection] = []
+    for d in sorted(dets, key=lambda d: -d.confidence):
+        if all(math.hypot(d.x - k.x, d.y - k.y) >= radius for k in kept):
+            kept.append(d)
+    return sorted(kept, key=lambda d: d.distance)
+
+
+def _peaks(score: NDArray[np.float64], thr: float, k: int) -> list[int]:
+    """Indices of up to ``k`` local maxima of ``score`` above ``thr``, strongest first."""
+    if score.size == 0:
+        return []
+    left = np.concatenate([[-np.inf], score[:-1]])
+    right = np.concatenate([score[1:], [-np.inf]])
+    cand = np.flatnonzero((score > thr) & (score >= left) & (score >= right))
+    out: list[int] = []
+    for i in cand[np.argsort(-score[cand], kind="stable")]:
+        if all(abs(int(i) - j) > 3 for j in out):  # one cut per plateau
+            out.append(int(i))
+        if len(out) == k:
+            break
+    return out
+
+
+def _largest_component(m: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    import cv2
+
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    if n <= 2:
+        return m
+    best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    return (lab == best).astype(np.uint8)
 
 
 def observe(

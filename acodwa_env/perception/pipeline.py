@@ -98,9 +98,20 @@ class Photometric:
 
     def gain(self, shape: tuple[int, int]) -> NDArray[np.float32]:
         """The gain field ``k_c`` over an image of ``shape``."""
-        u, v = _coords(shape)
-        log_k = self.c0 + sum(c * t for c, t in zip(self.quad, _terms(u, v), strict=False))
-        return np.exp(np.broadcast_to(log_k, shape)).astype(np.float32)
+        q = tuple(self.quad) + (0.0,) * (5 - len(self.quad))
+        u, v = _axes(shape)
+        # c0 + a u + b v + c u^2 + d v^2 + e u v: a row term, a column term and an outer product
+        row = q[0] * u + q[2] * u * u
+        col = self.c0 + q[1] * v + q[3] * v * v
+        log_k = col[:, None] + row[None, :] + q[4] * np.outer(v, u)
+        return np.exp(log_k.astype(np.float32))
+
+
+def _axes(shape: tuple[int, int]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    h, w = shape
+    u = (np.arange(w, dtype=np.float64) - 0.5 * (w - 1)) / (0.5 * w)
+    v = (np.arange(h, dtype=np.float64) - 0.5 * (h - 1)) / (0.5 * w)
+    return u, v
 
 
 def _coords(shape: tuple[int, int]) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
@@ -163,8 +174,8 @@ def fit_photometric(
             break  # implausible response curve: keep the previous estimate
         coef = new
     photo = Photometric(float(coef[0]), tuple(float(c) for c in coef[2:]), float(coef[1]), 0.0)
-    g = gamma_correct(frame, photo.gain(frame.shape), photo.gamma)[::stride, ::stride]
-    r = (g - b)[ok][keep]
+    g = 255.0 * np.exp(a @ coef)  # the calibrated frame at the fitted pixels
+    r = (g - b[ok])[keep]
     sigma = float(1.4826 * np.median(np.abs(r - np.median(r)))) if r.size else 0.0
     return Photometric(photo.c0, photo.quad, photo.gamma, sigma)
 
@@ -182,8 +193,12 @@ def gamma_correct(
     Returns:
         The corrected image.
     """
+    k = np.float32(255.0) * np.asarray(k_c, dtype=np.float32)
+    if isinstance(img, np.ndarray) and img.dtype == np.uint8:
+        lut = np.power(np.arange(256, dtype=np.float32) / np.float32(255.0), np.float32(gamma))
+        return (lut[img] * k).astype(np.float32, copy=False)
     x = np.asarray(img, dtype=np.float32) * np.float32(1.0 / 255.0)
-    return (255.0 * k_c * np.power(x, np.float32(gamma))).astype(np.float32)
+    return (k * np.power(x, np.float32(gamma))).astype(np.float32)
 
 
 def equalize(img: NDArray[np.uint8], clip: float = 0.0) -> NDArray[np.uint8]:
@@ -231,6 +246,32 @@ def shade_mask(
     ncc = cov / (np.sqrt(vf * vb) + 4.0)
     flat = vr < (ratio_cv * mr) ** 2
     return (ratio >= ratio_min) & (ratio <= ratio_max) & ((ncc > ncc_min) | flat)
+
+
+def grow_shade(
+    shade: NDArray[np.bool_], cand: NDArray[np.bool_], frame: NDArray, background: NDArray,
+    ratio_min: float, ratio_max: float, steps: int,
+) -> NDArray[np.bool_]:  # fmt: skip
+    """Grows the shade seeds into neighbouring candidates that are darker than ``B``.
+
+    The penumbra and the outline of a cast shadow fail the texture test (the ratio ``f / B``
+    changes there) and would stay as thin strips attached to the obstacle's base; candidate
+    pixels (foreground on expected floor) with ``ratio_min <= f / B <= ratio_max`` reached from the
+    shade within ``steps`` 3x3 dilations are shade too. Dark obstacles (ratio below
+    ``ratio_min``) and bright ones stop the growth.
+    """
+    import cv2
+
+    ratio = (np.asarray(frame, np.float32) + 1.0) / (np.asarray(background, np.float32) + 1.0)
+    allowed = (cand & (ratio >= ratio_min) & (ratio <= ratio_max)).astype(np.uint8)
+    cur = shade.astype(np.uint8)
+    kernel = np.ones((3, 3), np.uint8)
+    for _ in range(steps):
+        nxt = cv2.dilate(cur, kernel) & allowed | cur
+        if np.array_equal(nxt, cur):
+            break
+        cur = nxt
+    return cur.astype(bool)
 
 
 def clean_mask(
@@ -284,21 +325,44 @@ def find_blobs(mask: NDArray[np.uint8], min_area: int) -> list[Blob]:
     import cv2
 
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    rows, cols = mask.shape
     blobs: list[Blob] = []
     for c in contours:
         x, y, w, h = cv2.boundingRect(c)
+        if w * h < min_area:
+            continue
         sub = np.zeros((h, w), np.uint8)
         cv2.drawContours(sub, [c - np.array([x, y])], -1, 1, thickness=-1)
-        area = int(sub.sum())
-        if area < min_area:
-            continue
-        m = sub.astype(bool)
-        any_col = m.any(axis=0)
-        bottom = np.where(any_col, h - 1 - np.argmax(m[::-1], axis=0), -1) + np.where(any_col, y, 0)
-        trunc = x <= 0 or x + w >= cols or y + h >= rows
-        blobs.append(Blob(x, y, w, h, area, m, c.reshape(-1, 2), bottom, trunc))
+        blob = make_blob(sub.astype(bool), x, y, mask.shape, c.reshape(-1, 2))
+        if blob.area >= min_area:
+            blobs.append(blob)
     return blobs
+
+
+def make_blob(
+    m: NDArray[np.bool_], x: int, y: int, shape: tuple[int, int],
+    contour: NDArray[np.int32] | None = None,
+) -> Blob:  # fmt: skip
+    """A :class:`Blob` from its box mask ``m`` at ``(x, y)`` in an image of ``shape``.
+
+    Without ``contour`` the mask is cropped to its bounding box and its outer contour traced.
+    """
+    import cv2
+
+    if contour is None:
+        rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
+        if rows.size == 0:
+            return Blob(
+                x, y, 0, 0, 0, m[:0, :0], np.zeros((0, 2), np.int32), np.zeros(0, np.int64), False
+            )
+        m = m[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
+        x, y = x + int(cols[0]), y + int(rows[0])
+        cs, _ = cv2.findContours(m.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        contour = max(cs, key=len).reshape(-1, 2) + np.array([x, y], np.int32)
+    h, w = m.shape
+    any_col = m.any(axis=0)
+    bottom = np.where(any_col, h - 1 - np.argmax(m[::-1], axis=0), -1) + np.where(any_col, y, 0)
+    trunc = x <= 0 or x + w >= shape[1] or y + h >= shape[0]
+    return Blob(x, y, w, h, int(np.count_nonzero(m)), m, contour, bottom, trunc)
 
 
 @dataclass(frozen=True)
@@ -318,7 +382,7 @@ class Segmentation:
 
 def segment(
     frame: NDArray[np.uint8], expected: NDArray[np.uint8], cfg: PipelineConfig,
-    floor: NDArray[np.bool_] | None = None,
+    floor: NDArray[np.bool_] | None = None, background: NDArray[np.uint8] | None = None,
 ) -> Segmentation:  # fmt: skip
     """Runs eqs (3), (6), (7), shade removal and morphology on a frame.
 
@@ -328,16 +392,18 @@ def segment(
         cfg: pipeline parameters.
         floor: where the expected view shows floor (shadows are only looked for there);
             None: everywhere.
+        background: the denoised expected view if already computed (it depends on the pose
+            only); None denoises ``expected``.
 
     Returns:
         All intermediate results and the blobs.
     """
     den = denoise(frame, cfg.median_ksize, cfg.mean_ksize)
-    bg = denoise(expected, cfg.median_ksize, cfg.mean_ksize)
+    bg = denoise(expected, cfg.median_ksize, cfg.mean_ksize) if background is None else background
     photo = fit_photometric(den, bg, stride=cfg.fit_stride)
-    cal = gamma_correct(den, photo.gain(den.shape), photo.gamma)
-    delta = max(cfg.delta, cfg.delta_sigmas * photo.sigma)
     gain = photo.gain(den.shape)
+    cal = gamma_correct(den, gain, photo.gamma)
+    delta = max(cfg.delta, cfg.delta_sigmas * photo.sigma)
     # Where the camera saturated, the frame cannot exceed the calibrated value of 255.
     bg_eff = np.minimum(bg.astype(np.float32), gamma_correct(np.float32(250.0), gain, photo.gamma))
     fg = subtract_background(cal, bg_eff, delta)
@@ -351,6 +417,16 @@ def segment(
             ratio_max=cfg.shadow_ratio_max, ncc_min=cfg.shadow_ncc, ratio_cv=cfg.shadow_ratio_cv,
             ksize=5,
         )  # fmt: skip
+        if cfg.shadow_grow > 0 and shade.any():
+            shade = grow_shade(
+                shade,
+                cand,
+                cal,
+                bg_eff,
+                cfg.shadow_ratio_min,
+                cfg.shadow_ratio_max,
+                cfg.shadow_grow,
+            )
     kept = np.where(shade, 0, fg).astype(np.uint8)
     mask = clean_mask(kept, cfg.open_ksize, cfg.close_ksize, cfg.vclose_ksize)
     return Segmentation(den, bg, photo, cal, fg, shade, mask, find_blobs(mask, cfg.min_area), delta)

@@ -43,12 +43,15 @@ class TemplateSet:
         features: (n, d) unit-norm template features.
         labels: (n,) class index of each template.
         centre_offset: (n_classes,) range from the mean ground-contact point to the centre, m.
+        height_range: (n_classes, 2) lowest and highest apparent height (:func:`apparent_height`)
+            of each class on the template renders, m; None: no size check.
     """
 
     classes: tuple[str, ...]
     features: NDArray[np.float32]
     labels: NDArray[np.int64]
     centre_offset: NDArray[np.float64]
+    height_range: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         if self.features.ndim != 2 or self.features.shape[0] == 0:
@@ -74,65 +77,169 @@ class TemplateSet:
         np.maximum.at(out, self.labels, sims.astype(np.float64))
         return out
 
-    def classify(self, feature: NDArray[np.float32], zeta0: float) -> tuple[int, float]:
-        """Class index (-1 if every ``zeta(i) <= zeta0``) and its similarity."""
+    def classify(
+        self, feature: NDArray[np.float32], zeta0: float, height: float | None = None,
+        tolerance: float = 0.25,
+    ) -> tuple[int, float]:  # fmt: skip
+        """Class index (-1 if every ``zeta(i) <= zeta0``) and its similarity.
+
+        With ``height`` (the blob's :func:`apparent_height`, m) and a ``height_range``, classes
+        whose template heights, widened by ``tolerance`` (relative), exclude it are not
+        candidates: a blob twice a robot's height is not a robot, however similar its edges.
+        """
         sims = self.similarities(feature)
+        if height is not None and self.height_range is not None:
+            lo = self.height_range[:, 0] * (1.0 - tolerance)
+            hi = self.height_range[:, 1] * (1.0 + tolerance)
+            sims = np.where((height >= lo) & (height <= hi), sims, -1.0)
         best = int(np.argmax(sims))
         return (best if sims[best] > zeta0 else -1), float(sims[best])
 
 
-def contact_points(blob: Blob, camera: PinholeCamera) -> NDArray[np.float64]:
-    """Robot-frame floor points (eq 2 + bearing) under the lowest pixel of each blob column.
+@dataclass(frozen=True)
+class LevelProfile:
+    """A blob seen in the *level* view, where every world vertical is one column.
 
-    Only columns at least half as tall as the blob's tallest column count: a cast shadow that
-    survived shade removal is a thin strip on the floor and would pull the contact nearer.
+    The camera is tilted, so upright obstacles lean in the image (the more so the farther from
+    the image centre); undoing the tilt (a rotation homography) makes column-wise ground-contact
+    analysis exact for vertical prisms.
+
+    Attributes:
+        ul, v_low, v_high: per blob pixel, level-view column and the rows of its lower and
+            upper edges.
+        col0: level column of ``bottom[0]``.
+        bottom, top: (n_cols,) lowest and highest level row of each level column (the
+            resampling gaps of the connected blob interpolated).
+        count: (n_cols,) pixels per level column.
     """
-    height = blob.mask.sum(axis=0)
-    cols = np.flatnonzero((blob.bottom >= 0) & (height >= 0.5 * height.max()))
-    u = blob.x + cols.astype(np.float64)
-    v = blob.bottom[cols].astype(np.float64) + 0.5  # the contact is the pixel's lower edge
+
+    ul: NDArray[np.float64]
+    v_low: NDArray[np.float64]
+    v_high: NDArray[np.float64]
+    col0: int
+    bottom: NDArray[np.float64]
+    top: NDArray[np.float64]
+    count: NDArray[np.int64]
+
+    @property
+    def height(self) -> NDArray[np.float64]:
+        """Vertical extent of each level column, px (0 where empty)."""
+        return self.bottom - self.top
+
+    def contact_columns(self) -> NDArray[np.intp]:
+        """Indices of the columns at least half as tall as the tallest (ground contacts)."""
+        h = self.height
+        return np.flatnonzero(h >= 0.5 * h.max())
+
+
+def level_profile(blob: Blob, camera: PinholeCamera) -> LevelProfile | None:
+    """The :class:`LevelProfile` of a blob (None for an empty blob)."""
+    ys, xs = np.nonzero(blob.mask)
+    if xs.size == 0:
+        return None
+    u = xs + float(blob.x)
+    v = ys + float(blob.y)
+    ul, v_low = camera.to_level(u, v + 0.5)  # the pixel's lower edge
+    _, v_high = camera.to_level(u, v - 0.5)
+    col = np.floor(ul).astype(np.int64)
+    col0 = int(col.min())
+    idx = col - col0
+    n = int(idx.max()) + 1
+    bottom = np.full(n, -np.inf)
+    top = np.full(n, np.inf)
+    np.maximum.at(bottom, idx, v_low)
+    np.minimum.at(top, idx, v_high)
+    count = np.bincount(idx, minlength=n)
+    empty = count == 0
+    if empty.any():  # resampling gaps of a connected blob: take the neighbours' values
+        full = np.flatnonzero(~empty)
+        gaps = np.flatnonzero(empty)
+        bottom[gaps] = np.interp(gaps, full, bottom[full])
+        top[gaps] = np.interp(gaps, full, top[full])
+    return LevelProfile(ul, v_low, v_high, col0, bottom, top, count)
+
+
+def apparent_height(profile: LevelProfile, camera: PinholeCamera) -> float:
+    """Height of the blob's tallest level column in metres at its ground-contact depth."""
+    cols = profile.contact_columns()
+    v_b = float(np.max(profile.bottom[cols]))
+    if v_b <= camera.cy + 1e-6:
+        return math.inf
+    return float(profile.height.max()) * camera.H / (v_b - camera.cy)
+
+
+def contact_points(
+    blob: Blob, camera: PinholeCamera, profile: LevelProfile | None = None
+) -> NDArray[np.float64]:
+    """Robot-frame floor points (eq 2 + bearing) under the lowest pixel of each vertical line.
+
+    The blob is analysed in the level view (:class:`LevelProfile`), one column per world
+    vertical; only columns at least half as tall as the blob's tallest count (a cast shadow
+    that survived shade removal is a thin strip on the floor and would pull the contact
+    nearer, and the leaning outline of a tall obstacle is not a floor contact). Each contact is
+    mapped back to the tilted image and placed on the floor with eq (2).
+    """
+    prof = profile if profile is not None else level_profile(blob, camera)
+    if prof is None:
+        return np.zeros((0, 2))
+    cols = prof.contact_columns()
+    u, v = camera.from_level(prof.col0 + cols + 0.5, prof.bottom[cols])
     pts = camera.ground_point(u, v)
     return pts[np.isfinite(pts).all(axis=1)]
 
 
 def edge_feature(
-    image: NDArray[np.uint8], blob: Blob, camera: PinholeCamera, clahe_clip: float = 2.0
-) -> NDArray[np.float32] | None:
+    image: NDArray[np.uint8], blob: Blob, camera: PinholeCamera, clahe_clip: float = 2.0,
+    profile: LevelProfile | None = None,
+) -> NDArray[np.float32] | None:  # fmt: skip
     """The edge feature ``tau_T`` of a blob (see the module docstring), or None.
+
+    The metric window is an upright rectangle of the level view (so obstacles do not lean),
+    sampled from the tilted frame with one perspective warp.
 
     Args:
         image: denoised uint8 frame.
         blob: the blob.
         camera: the camera (for the metric window).
         clahe_clip: CLAHE clip limit of the eqs (4)-(5) enhancement.
+        profile: the blob's :class:`LevelProfile` if already computed.
 
     Returns:
         A unit-norm float32 vector, or None if the blob has no ground contact below the horizon.
     """
     import cv2
 
-    cols = np.flatnonzero(blob.bottom >= 0)
-    if cols.size == 0:
+    prof = profile if profile is not None else level_profile(blob, camera)
+    if prof is None:
         return None
-    v_b = float(np.max(blob.bottom[cols])) + 0.5
-    d = float(camera.ground_distance(v_b))
-    if not math.isfinite(d) or d <= 0:
+    cols = prof.contact_columns()
+    v_b = float(np.max(prof.bottom[cols]))
+    if v_b <= camera.cy + 1e-6:
         return None
-    scale = camera.f * math.cos(camera.alpha) / d  # pixels per metre at the contact depth
+    scale = (v_b - camera.cy) / camera.H  # level-view pixels per metre at the contact depth
     w_px, h_px = WINDOW_M[0] * scale, WINDOW_M[1] * scale
-    cu = blob.x + 0.5 * (cols[0] + cols[-1])
-    cv_ = v_b + 0.05 * scale - 0.5 * h_px
-    size = (max(round(w_px), 4), max(round(h_px), 4))
-    full = np.zeros(image.shape, np.uint8)
-    full[blob.y : blob.y + blob.h, blob.x : blob.x + blob.w] = blob.mask
-    crop = cv2.getRectSubPix(image, size, (float(cu), float(cv_)))
-    mcrop = cv2.getRectSubPix(full * 255, size, (float(cu), float(cv_)))
-    crop = cv2.resize(crop, PATCH, interpolation=cv2.INTER_AREA)
-    m = cv2.resize(mcrop, PATCH, interpolation=cv2.INTER_AREA).astype(np.float32) / 255.0
+    cu = prof.col0 + 0.5 * prof.count.size
+    top = v_b + 0.05 * scale - h_px
+    k = int(min(max(round(w_px / PATCH[0]), 1), 4))  # supersampling before INTER_AREA
+    pw, ph = PATCH[0] * k, PATCH[1] * k
+    # patch pixel -> level view -> tilted image
+    a = np.array([[w_px / pw, 0.0, cu - 0.5 * w_px], [0.0, h_px / ph, top], [0.0, 0.0, 1.0]])
+    m_img = camera.level_to_image @ a
+    flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+    crop = cv2.warpPerspective(image, m_img, (pw, ph), flags=flags, borderMode=cv2.BORDER_REPLICATE)
+    shift = np.array([[1.0, 0.0, -blob.x], [0.0, 1.0, -blob.y], [0.0, 0.0, 1.0]])
+    mcrop = cv2.warpPerspective(
+        blob.mask.astype(np.uint8) * 255, shift @ m_img, (pw, ph), flags=flags,
+        borderMode=cv2.BORDER_CONSTANT, borderValue=0,
+    )  # fmt: skip
+    if k > 1:
+        crop = cv2.resize(crop, PATCH, interpolation=cv2.INTER_AREA)
+        mcrop = cv2.resize(mcrop, PATCH, interpolation=cv2.INTER_AREA)
+    m = mcrop.astype(np.float32) * np.float32(1.0 / 255.0)
     eq = equalize(crop, clahe_clip).astype(np.float32)
     inside = m > 0.5
     fill = float(eq[inside].mean()) if inside.any() else 128.0
-    img = np.where(inside, eq, fill)
+    img = np.where(inside, eq, np.float32(fill))
     return np.concatenate([_hog(img), _hog(255.0 * m)]).astype(np.float32)
 
 
@@ -194,6 +301,7 @@ def build_templates(
     feats: list[NDArray[np.float32]] = []
     labels: list[int] = []
     offsets: list[list[float]] = [[] for _ in CLASSES]
+    heights: list[list[float]] = [[] for _ in CLASSES]
     for ci, name in enumerate(CLASSES):
         for r in ranges:
             for k in range(n_headings):
@@ -204,14 +312,19 @@ def build_templates(
                 if not seg.blobs:
                     continue
                 blob = max(seg.blobs, key=lambda b: b.area)
-                f = edge_feature(seg.denoised, blob, camera, pcfg.clahe_clip)
-                pts = contact_points(blob, camera)
+                prof = level_profile(blob, camera)
+                if prof is None:
+                    continue
+                f = edge_feature(seg.denoised, blob, camera, pcfg.clahe_clip, prof)
+                pts = contact_points(blob, camera, prof)
                 if f is None or pts.size == 0:
                     continue
+                heights[ci].append(apparent_height(prof, camera))
                 feats.append(f / max(float(np.linalg.norm(f)), 1e-9))
                 labels.append(ci)
                 offsets[ci].append(r - float(np.hypot(*pts.mean(axis=0))))
     if not feats:
         raise ConfigError("no template could be rendered; check the camera configuration")
     centre = np.array([float(np.median(o)) if o else 0.0 for o in offsets])
-    return TemplateSet(CLASSES, np.stack(feats), np.array(labels, dtype=np.int64), centre)
+    hr = np.array([[min(h), max(h)] if h else [0.0, np.inf] for h in heights])
+    return TemplateSet(CLASSES, np.stack(feats), np.array(labels, dtype=np.int64), centre, hr)
