@@ -19,7 +19,8 @@ from acodwa_env.kinematics import DriveLimits
 
 
 class _Frozen(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # NaN/inf are never valid: a NaN reward weight would silently poison every reward.
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class RobotConfig(_Frozen):
@@ -65,7 +66,7 @@ class PhysicsConfig(_Frozen):
     """Time stepping and contact settings of the pymunk world."""
 
     dt: float = Field(0.1, gt=0, le=1, description="control period, s")
-    substeps: int = Field(4, ge=1, le=100, description="physics steps per control step")
+    substeps: int = Field(8, ge=1, le=100, description="physics steps per control step")
     collision_slop: float = Field(0.01, ge=0, le=0.1, description="allowed overlap, m")
     debounce: float = Field(
         0.2, ge=0, le=10, description="separation needed before a pair counts again, s"
@@ -149,7 +150,9 @@ class EnvConfig(_Frozen):
     """Complete configuration of a :class:`acodwa_env.env.WarehouseEnv`."""
 
     layout: str = Field("paper_30x30", description="packaged layout name or map file path")
-    cell_size: float = Field(1.0, gt=0, le=10, description="cell size of ASCII/MovingAI maps, m")
+    cell_size: float = Field(
+        1.0, ge=0.05, le=10, description="cell size of ASCII/MovingAI maps, m"
+    )
     n_robots: int = Field(4, ge=1, le=512, description="number of robots (agents)")
     max_cycles: int = Field(600, ge=1, le=1_000_000, description="control steps per episode")
     robot: RobotConfig = Field(default_factory=RobotConfig)
@@ -216,7 +219,13 @@ def parse_overrides(overrides: Iterable[str] | Mapping[str, Any]) -> dict[str, A
             if "=" not in item:
                 raise ConfigError(f"override {item!r} must look like key=value (n_robots=8)")
             key, raw = item.split("=", 1)
-            items.append((key.strip(), yaml.safe_load(raw)))
+            try:
+                value = yaml.safe_load(raw)
+            except yaml.YAMLError as exc:
+                raise ConfigError(
+                    f"override {key.strip()}: value {raw!r} is not valid YAML ({exc})"
+                ) from None
+            items.append((key.strip(), value))
     nested: dict[str, Any] = {}
     for key, value in items:
         parts = key.split(".")
@@ -270,9 +279,9 @@ def load_config(
         if not path.exists():
             raise ConfigError(f"config file {path} does not exist")
         try:
-            loaded = yaml.safe_load(path.read_text())
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"config file {path} is not valid YAML: {exc}") from exc
+            loaded = yaml.safe_load(path.read_text(encoding="utf-8"))
+        except (yaml.YAMLError, UnicodeDecodeError, OSError) as exc:
+            raise ConfigError(f"config file {path} cannot be read as YAML: {exc}") from exc
         if loaded is None:
             loaded = {}
         if not isinstance(loaded, dict):

@@ -146,7 +146,7 @@ class OccupancyGrid:
                 whole number of samples (rounded).
 
         Returns:
-            A :class:`DistanceField` over the grid extent.
+            A :class:`DistanceField` over the grid extent (0 inside shelves).
         """
         k = max(1, round(self.resolution / resolution))
         fine = np.repeat(np.repeat(self.occupied, k, axis=0), k, axis=1)
@@ -157,6 +157,30 @@ class OccupancyGrid:
         d = ndimage.distance_transform_edt(~padded)[1:-1, 1:-1]
         d = np.maximum(d - 0.5, 0.0) * step
         return DistanceField(d.astype(np.float32), step, self.origin)
+
+    def signed_distance_field(self, resolution: float = 0.05, margin: float = 1.0) -> DistanceField:
+        """Signed clearance: positive in free space, minus the penetration depth inside shelves.
+
+        The field extends ``margin`` metres (at most four cells) beyond the map, where the
+        site's walls are, so that a footprint pressed into a wall reads negative too.
+
+        Args:
+            resolution: sampling step in metres (rounded to divide the cell size).
+            margin: blocked band around the map, metres.
+
+        Returns:
+            A :class:`DistanceField` over the grid extent grown by ``margin``.
+        """
+        k = max(1, round(self.resolution / resolution))
+        step = self.resolution / k
+        pad = max(1, min(round(margin / step), 4 * k))
+        fine = np.repeat(np.repeat(self.occupied, k, axis=0), k, axis=1)
+        blocked = np.pad(fine, pad, constant_values=True)
+        outside = np.maximum(ndimage.distance_transform_edt(~blocked) - 0.5, 0.0)
+        inside = np.maximum(ndimage.distance_transform_edt(blocked) - 0.5, 0.0)
+        values = ((outside - inside) * step).astype(np.float32)
+        origin = (self.origin[0] - pad * step, self.origin[1] - pad * step)
+        return DistanceField(values, step, origin)
 
     # ------------------------------------------------------------------ search
     def neighbours(self, cell: Cell) -> list[tuple[Cell, float]]:

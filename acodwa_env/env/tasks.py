@@ -42,7 +42,13 @@ class TaskSampler:
         self.config = config
         self.rng = rng
         self.grid = layout.grid
-        self.free = self.grid.free_cells()
+        # cells whose centre is at least the footprint's bounding radius from every shelf: a
+        # robot fits there at any heading (every free cell of a 1 m grid; fewer on fine maps)
+        roomy = self._cache.get("roomy")
+        if roomy is None:
+            roomy = self.grid.inflated(config.robot.radius).free_cells()
+            self._cache["roomy"] = roomy
+        self.free = roomy if len(roomy) else self.grid.free_cells()
         pick = layout.pickup_cells()
         self.pickups = pick if len(pick) else self.free
         self.stations = layout.stations if len(layout.stations) else self.pickups

@@ -15,7 +15,7 @@ from acodwa_env.env.observations import ObservationBuilder
 from acodwa_env.env.rendering import Overlay, Renderer
 from acodwa_env.env.rewards import TERMS, GoalDistance, reward_terms
 from acodwa_env.env.tasks import TaskSampler
-from acodwa_env.errors import ActionError
+from acodwa_env.errors import ActionError, TaskError
 from acodwa_env.kinematics import decode_actions
 from acodwa_env.layouts import Layout, load_layout
 from acodwa_env.policy import EpisodeContext
@@ -125,7 +125,7 @@ class WarehouseEnv(ParallelEnv):
         n_obs = cfg.obstacles.n_workers + cfg.obstacles.n_carts
         self._state_space = spaces.Box(-np.inf, np.inf, (cfg.n_robots * 9 + n_obs * 4,), np.float32)
         self._goal_distance = GoalDistance(self.layout.grid)
-        self._field = self.layout.grid.distance_field(0.05)
+        self._field = self.layout.grid.signed_distance_field(0.05)
         self._reach_cache: dict[str, Any] = {}
         self._perception: Any = None
         if cfg.perception.enabled:
@@ -171,7 +171,17 @@ class WarehouseEnv(ParallelEnv):
         """
         if seed is not None or self._root is None:
             self._root = np.random.SeedSequence(seed)
-        episode = self._root.spawn(1)[0]
+        return self._start_episode(self._root.spawn(1)[0])
+
+    def _start_episode(
+        self, episode: np.random.SeedSequence
+    ) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+        """Builds the episode of ``episode``'s random streams (reset, and unpickling)."""
+        # keep an unspawned copy: spawning advances a SeedSequence's child counter
+        self._episode = np.random.SeedSequence(
+            episode.entropy, spawn_key=episode.spawn_key, pool_size=episode.pool_size
+        )
+        self._targets_log: list[NDArray[np.float64]] = []
         task_ss, obstacle_ss, noise_ss = episode.spawn(3)
         self._task_rng = np.random.default_rng(task_ss)
         self._noise_rng = np.random.default_rng(noise_ss)
@@ -181,9 +191,19 @@ class WarehouseEnv(ParallelEnv):
         ob = cfg.obstacles
         cells = sampler.obstacle_cells(ob.n_workers + ob.n_carts, start_cells)
         self._sampler = sampler
-        self.world = World(
+        world = World(
             self.layout, cfg, starts, cells, np.random.default_rng(obstacle_ss), self._field
         )
+        poses0, _ = world.state()
+        overlap = world.clearance(poses0, world.bodies(poses0), np.ones(cfg.n_robots, bool))
+        bad = np.flatnonzero(overlap < -0.01)
+        if len(bad):
+            i = int(bad[0])
+            raise TaskError(
+                f"the footprint of robot_{i} at start {tuple(np.round(starts[i], 3))} overlaps a "
+                f"shelf, wall or robot by {-overlap[i]:.3f} m; move the start or turn it"
+            )
+        self.world = world
         n = cfg.n_robots
         self.agents = list(self.possible_agents)
         self.num_cycles = 0
@@ -241,10 +261,14 @@ class WarehouseEnv(ParallelEnv):
                 raise ActionError(f"no action for live agents {missing}; give one per agent")
             raw = actions[name]
             try:
-                a = np.asarray(raw, dtype=np.float64)
-            except (TypeError, ValueError) as exc:
+                arr = np.asarray(raw)
+                if arr.dtype.kind not in "biufO":  # bool and Python objects cast below
+                    raise TypeError(f"dtype {arr.dtype}")
+                a = arr.astype(np.float64)
+            except (TypeError, ValueError, OverflowError) as exc:
                 raise ActionError(
-                    f"action of {name} is not numeric ({raw!r}); give a float array of shape (2,)"
+                    f"action of {name} is not a real number array ({raw!r}: {exc}); give a "
+                    "float array of shape (2,)"
                 ) from exc
             if a.shape != (2,):
                 raise ActionError(
@@ -278,6 +302,11 @@ class WarehouseEnv(ParallelEnv):
         if self.world is None:
             raise RuntimeError("call reset() before step()")
         targets = self._decode(actions)
+        self._targets_log.append(targets)
+        return self._advance(targets)
+
+    def _advance(self, targets: NDArray[np.float64]) -> tuple[dict, dict, dict, dict, dict]:
+        """The step after validation: physics, tasks, rewards, observations."""
         world = self.world
         world.step(targets, self._alive)
         self.num_cycles += 1
@@ -497,10 +526,34 @@ class WarehouseEnv(ParallelEnv):
             self._window = None
 
     def __getstate__(self) -> dict[str, Any]:
-        state = self.__dict__.copy()
-        state["_window"] = None
-        state["_renderer"] = None
-        return state
+        """Pickles the configuration, the random streams and the episode's validated actions.
+
+        pymunk does not pickle its contact cache and joint impulses, so a pickled space would
+        continue a touching episode slightly differently. Instead, unpickling rebuilds the
+        episode from its seed and replays the actions (deterministic, about 5,000 steps/s),
+        which continues bit for bit as the original would.
+        """
+        return {
+            "config": self.config,
+            "render_mode": self.render_mode,
+            "root": self._root,
+            "episode": getattr(self, "_episode", None) if self.world is not None else None,
+            "targets": list(getattr(self, "_targets_log", [])),
+            "max_cycles": self.max_cycles,
+            "overlays": self._overlays,
+        }
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(state["config"], render_mode=None)  # type: ignore[misc]
+        self._root = state["root"]
+        self.max_cycles = state["max_cycles"]
+        if state["episode"] is not None:
+            self._start_episode(state["episode"])
+            for targets in state["targets"]:
+                self._targets_log.append(targets)
+                self._advance(targets)
+        self._overlays = state["overlays"]
+        self.render_mode = state["render_mode"]
 
 
 __all__ = ["TERMS", "WarehouseEnv"]

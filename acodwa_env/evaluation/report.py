@@ -325,14 +325,29 @@ def clear_outputs(folder: Path) -> None:
         shutil.rmtree(folder / name, ignore_errors=True)
 
 
-def _read_metadata(path: Path) -> dict[str, Any] | None:
+def write_json_atomic(path: Path, obj: Any) -> None:
+    """Writes JSON through a temporary file and ``os.replace``: a kill leaves old or new, whole."""
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write(json.dumps(obj, indent=2) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _read_metadata(path: Path, *, repair: bool = False) -> dict[str, Any] | None:
     if not path.exists():
         return None
     try:
         return json.loads(path.read_text())
     except ValueError as exc:
+        if repair:
+            # The results carry their own checksums (results.index.jsonl); a damaged metadata
+            # file is rebuilt from the experiment as given now.
+            return None
         raise EvaluationError(
-            f"{path} is not valid JSON ({exc}); fix it or pass --overwrite to start over"
+            f"{path} is not valid JSON ({exc}); pass --resume --repair to rebuild it from the "
+            "experiment, or --overwrite to start over"
         ) from None
 
 
@@ -366,7 +381,8 @@ def open_run_folder(
     if overwrite:
         clear_outputs(folder)
     meta_path = folder / "metadata.json"
-    meta = _read_metadata(meta_path)
+    meta = _read_metadata(meta_path, repair=repair and resume)
+    rebuilt = meta is None and meta_path.exists()
     if meta is not None:
         conflicts = definition_conflicts(meta.get("definitions", {}), definitions)
         if conflicts:
@@ -374,7 +390,7 @@ def open_run_folder(
                 f"{folder} holds results of a different config (changed: {', '.join(conflicts)}); "
                 "choose another --output or pass --overwrite"
             )
-    elif store.exists():
+    elif store.exists() and not rebuilt:
         raise EvaluationError(f"{folder} holds results without metadata.json; pass --overwrite")
     if store.exists():
         if not resume:
@@ -392,5 +408,5 @@ def open_run_folder(
         for kind in ("scenarios", "policies"):
             meta["definitions"].setdefault(kind, {}).update(definitions[kind])
         meta["config"] = dict(snapshot)
-    meta_path.write_text(json.dumps(meta, indent=2) + "\n")
+    write_json_atomic(meta_path, meta)
     return meta, done

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import contextlib
 import importlib
-import json
 import re
 import sys
 import time
@@ -407,7 +406,7 @@ def run_experiment(
         "episodes_skipped": skipped, "workers": workers or exp.workers, "backend": backend,
         "argv": sys.argv,
     })  # fmt: skip
-    meta_path.write_text(json.dumps(meta, indent=2) + "\n")
+    rep.write_json_atomic(meta_path, meta)
     outcome = RunOutcome(folder, n, skipped)
     if report:
         outcome.summary = rep.write_summary(

@@ -72,6 +72,33 @@ class ScenarioTask:
     optimal_length: float
 
 
+def _read_text(path: Path) -> str:
+    """Reads a map file as UTF-8 text; unreadable files are LayoutErrors naming the path."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise LayoutError(
+            f"{path}: not a UTF-8 text file ({exc.reason} at byte {exc.start})"
+        ) from None
+    except OSError as exc:
+        raise LayoutError(
+            f"{path}: cannot be read ({exc.strerror or exc}); give a map file"
+        ) from None
+
+
+def _number(path: Path, key: str, value: object, *, positive: bool = False) -> float:
+    """A finite float from a YAML value, else a LayoutError naming the key."""
+    try:
+        out = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise LayoutError(f"{path}: {key} must be a number, got {value!r}") from None
+    if not math.isfinite(out) or (positive and out <= 0):
+        raise LayoutError(
+            f"{path}: {key} must be a finite{' positive' if positive else ''} number, got {value!r}"
+        )
+    return out
+
+
 def packaged_layouts() -> list[str]:
     """Names of the layouts that ship with the package."""
     root = resources.files("acodwa_env.layouts")
@@ -136,7 +163,7 @@ def read_movingai_map(path: str | Path, *, resolution: float = 1.0) -> Layout:
         LayoutError: on a damaged header or body.
     """
     path = Path(path)
-    lines = path.read_text().splitlines()
+    lines = _read_text(path).splitlines()
     if len(lines) < 4:
         raise LayoutError(f"{path}: a MovingAI map needs 4 header lines, found {len(lines)}")
     header: dict[str, str] = {}
@@ -158,6 +185,8 @@ def read_movingai_map(path: str | Path, *, resolution: float = 1.0) -> Layout:
         h, w = int(header["height"]), int(header["width"])
     except ValueError as exc:
         raise LayoutError(f"{path}: height/width must be integers, got {header}") from exc
+    if h < 1 or w < 1:
+        raise LayoutError(f"{path}: height and width must be >= 1, got height {h}, width {w}")
     body = lines[4:]
     if len(body) < h:
         raise LayoutError(f"{path}: header says height {h} but only {len(body)} rows follow")
@@ -183,7 +212,7 @@ def load_movingai_scen(path: str | Path, layout: Layout | None = None) -> list[S
         LayoutError: on a damaged row or a size mismatch with ``layout``.
     """
     path = Path(path)
-    lines = path.read_text().splitlines()
+    lines = _read_text(path).splitlines()
     if not lines or not lines[0].startswith("version"):
         raise LayoutError(f"{path}: a .scen file starts with 'version 1'")
     tasks: list[ScenarioTask] = []
@@ -209,7 +238,10 @@ def load_movingai_scen(path: str | Path, layout: Layout | None = None) -> list[S
 
 
 def _read_pgm(path: Path) -> NDArray[np.uint8]:
-    data = path.read_bytes()
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise LayoutError(f"{path}: cannot be read ({exc})") from None
     tokens: list[bytes] = []
     pos = 0
     while len(tokens) < 4:
@@ -230,10 +262,15 @@ def _read_pgm(path: Path) -> NDArray[np.uint8]:
         w, h, maxval = int(tokens[1]), int(tokens[2]), int(tokens[3])
     except ValueError as exc:
         raise LayoutError(f"{path}: damaged PGM header {tokens}") from exc
+    if w < 1 or h < 1 or not 0 < maxval < 65536:
+        raise LayoutError(f"{path}: PGM size {w}x{h} / maxval {maxval} is invalid")
     if magic == b"P5":
         pixels = np.frombuffer(data[pos + 1 : pos + 1 + w * h], dtype=np.uint8)
     elif magic == b"P2":
-        pixels = np.array(data[pos:].split(), dtype=np.int64)[: w * h]
+        try:
+            pixels = np.array(data[pos:].split(), dtype=np.int64)[: w * h]
+        except ValueError:
+            raise LayoutError(f"{path}: the P2 PGM body holds a non-integer value") from None
     else:
         raise LayoutError(f"{path}: not a PGM file (magic {magic!r}); use P5 or P2")
     if pixels.size != w * h:
@@ -256,7 +293,7 @@ def read_nav2_map(path: str | Path) -> Layout:
     """
     path = Path(path)
     try:
-        meta = yaml.safe_load(path.read_text())
+        meta = yaml.safe_load(_read_text(path))
     except yaml.YAMLError as exc:
         raise LayoutError(f"{path}: not valid YAML ({exc})") from exc
     if not isinstance(meta, dict):
@@ -272,26 +309,31 @@ def read_nav2_map(path: str | Path) -> Layout:
     else:
         import imageio.v3 as iio
 
-        img = np.asarray(iio.imread(img_path))
+        try:
+            img = np.asarray(iio.imread(img_path))
+        except Exception as exc:
+            raise LayoutError(f"{path}: image {img_path} cannot be read ({exc})") from None
         if img.ndim == 3:
             img = img[..., :3].mean(axis=2)
-    res = float(meta["resolution"])
+    res = _number(path, "resolution", meta["resolution"], positive=True)
     origin = meta["origin"]
     if not (isinstance(origin, list) and len(origin) == 3):
         raise LayoutError(f"{path}: origin must be [x, y, yaw], got {origin!r}")
-    if abs(float(origin[2])) > 1e-9:
-        raise LayoutError(f"{path}: rotated maps (yaw {origin[2]}) are not supported; use yaw 0")
-    occ_t = float(meta.get("occupied_thresh", 0.65))
-    free_t = float(meta.get("free_thresh", 0.25))
+    ox, oy, yaw = (_number(path, f"origin[{i}]", v) for i, v in enumerate(origin))
+    if abs(yaw) > 1e-9:
+        raise LayoutError(f"{path}: rotated maps (yaw {yaw}) are not supported; use yaw 0")
+    occ_t = _number(path, "occupied_thresh", meta.get("occupied_thresh", 0.65))
+    free_t = _number(path, "free_thresh", meta.get("free_thresh", 0.25))
+    negate = meta.get("negate", 0)
+    if negate not in (0, 1, True, False):
+        raise LayoutError(f"{path}: negate must be 0 or 1, got {negate!r}")
     if not (0.0 <= free_t < occ_t <= 1.0):
         raise LayoutError(f"{path}: need 0 <= free_thresh < occupied_thresh <= 1")
     p = img.astype(np.float64) / 255.0
-    if not int(meta.get("negate", 0)):
+    if not negate:
         p = 1.0 - p
     free = p < free_t
-    grid = OccupancyGrid(
-        (~free)[::-1].copy(), resolution=res, origin=(float(origin[0]), float(origin[1]))
-    )
+    grid = OccupancyGrid((~free)[::-1].copy(), resolution=res, origin=(ox, oy))
     if not (~grid.occupied).any():
         raise LayoutError(f"{path}: the map has no free cell")
     return Layout(path.stem, grid, np.zeros((0, 2), dtype=np.int64))
@@ -327,4 +369,4 @@ def load_layout(spec: str, *, resolution: float = 1.0) -> Layout:
         return read_movingai_map(path, resolution=resolution)
     if suffix in (".yaml", ".yml"):
         return read_nav2_map(path)
-    return parse_ascii(path.read_text(), name=path.stem, resolution=resolution)
+    return parse_ascii(_read_text(path), name=path.stem, resolution=resolution)

@@ -18,6 +18,9 @@ from acodwa_env.errors import PlanningError
 from acodwa_env.grid import Cell, OccupancyGrid
 from acodwa_env.sim.robot import OBSTACLE
 
+#: Highest turning rate of a cart, rad/s (its heading follows its route smoothly).
+CART_TURN_RATE = 1.5
+
 
 class MovingObstacle:
     """A worker or a cart on a scripted route.
@@ -96,6 +99,7 @@ class MovingObstacle:
             self._next_route()
         if not self.waypoints:
             self.body.velocity = (0.0, 0.0)
+            self.body.angular_velocity = 0.0
             return
         px, py = self.body.position
         tx, ty = self.waypoints[0]
@@ -106,6 +110,13 @@ class MovingObstacle:
             self.update(robot_xy, robot_radius)
             return
         ux, uy = dx / dist, dy / dist
+        if self.kind == "cart":
+            # a cart turns at a bounded rate, on the spot, before it rolls on
+            err = math.remainder(math.atan2(uy, ux) - self.body.angle, 2 * math.pi)
+            self.body.angular_velocity = max(-CART_TURN_RATE, min(CART_TURN_RATE, err / 0.1))
+            if abs(err) > 0.3:
+                self.body.velocity = (0.0, 0.0)
+                return
         if len(robot_xy):
             rel = robot_xy - np.array([px, py])
             ahead = rel @ np.array([ux, uy])
@@ -114,11 +125,10 @@ class MovingObstacle:
             blocked = (ahead > 0) & (ahead < stop) & (lateral < self.half_width + robot_radius)
             if blocked.any():
                 self.body.velocity = (0.0, 0.0)
+                self.body.angular_velocity = 0.0
                 return
         v = min(self.speed, dist / 0.1)
         self.body.velocity = (ux * v, uy * v)
-        if self.kind == "cart":
-            self.body.angle = math.atan2(uy, ux)
 
     def row(self) -> tuple[float, float, float, float, float, float, float]:
         """The body as a lidar/clearance row (x, y, theta, half_length, half_width, kind, owner)."""

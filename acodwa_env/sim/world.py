@@ -44,7 +44,7 @@ class World:
         starts: (n_robots, 3) start poses.
         obstacle_cells: start cells of the moving obstacles (workers first, then carts).
         rng: stream for the obstacles' routes.
-        field: the layout's static distance field (built if not given; the env caches it).
+        field: the layout's signed distance field (built if not given; the env caches it).
     """
 
     def __init__(
@@ -96,7 +96,7 @@ class World:
                 MovingObstacle(space, grid, cell, kind, size, speed, ob.route, sub)
             )
         self.angles = ray_angles(config.lidar.n_rays, config.lidar.fov)
-        self.field = field if field is not None else grid.distance_field(0.05)
+        self.field = field if field is not None else grid.signed_distance_field(0.05)
         self._occ = np.ascontiguousarray(grid.occupied)
         self.robot_radius = config.robot.radius
         self._state: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None

@@ -1,0 +1,250 @@
+"""Fast versions of the long reliability runs: physics stress and sweep kill/resume safety.
+
+The full runs are ``scripts/stress_physics.py`` (16 robots x 20,000 steps, 64 robots x 2,000)
+and ``scripts/kill_resume.py`` (five random SIGKILLs, six injected corruptions); their figures
+are in docs/reliability.md. These tests run the same code on a budget of a few seconds each.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _load(name: str) -> ModuleType:
+    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod  # dataclasses resolve their module by name
+    spec.loader.exec_module(mod)
+    return mod
+
+
+stress = _load("stress_physics")
+kr = _load("kill_resume")
+
+
+# ----------------------------------------------------------------------------- physics
+def _assert_structurally_sound(report: object) -> None:
+    r = report
+    assert not r.errors, r.errors
+    assert r.robot_in_shelf == 0, "a robot centre entered a shelf cell"
+    assert r.obstacle_in_shelf == 0, "a worker/cart centre entered a shelf cell"
+    assert r.out_of_map == 0, "a robot left the map"
+    assert r.nonfinite == 0, "NaN/inf in observations, rewards, infos or state"
+
+
+def test_stress_16_robots_default_physics() -> None:
+    """16 robots at full speed with workers and carts: nothing tunnels, leaves or goes NaN."""
+    r = stress.run_stress(16, 300, seed=1, n_workers=4, n_carts=1)
+    _assert_structurally_sound(r)
+    assert r.collisions["static"] > 20 and r.collisions["robot"] > 0, "too gentle to test"
+    assert r.max_speed > 1.9, "robots never reached full speed"
+    # a 1 m shelf is 20 substeps of travel deep: anything near 10 cm would be tunnelling
+    assert r.worst_penetration_pymunk < 0.10
+    assert r.worst_clearance_info > -0.15
+
+
+def test_stress_64_robots_default_physics() -> None:
+    """64 robots crowd the site: still sound (the clearance bound is the skipped test below)."""
+    r = stress.run_stress(64, 60, seed=2, n_workers=8, n_carts=2)
+    _assert_structurally_sound(r)
+    assert r.collisions["robot"] > 0
+    assert r.worst_penetration_pymunk < 0.10
+
+
+def test_stress_8_substeps_meets_the_5cm_bound() -> None:
+    """With 8 substeps every overlap, static or not, stays under 5 cm (min_clearance > -5 cm)."""
+    r = stress.run_stress(16, 300, seed=1, n_workers=4, n_carts=1, substeps=8)
+    _assert_structurally_sound(r)
+    assert r.ok, r.incidents
+    assert r.worst_clearance_info > -stress.PENETRATION_LIMIT
+    assert r.pymunk_steps_over_limit == 0
+
+
+def test_regression_default_physics_meets_the_5cm_bound() -> None:
+    """64 robots, seed 0: at step 110 robot_12 overlaps a worker by 6.6 cm (min_clearance
+    -0.066). Over 20,000 steps with 16 robots: -11.5 cm against a worker, 8.4 cm robot-robot,
+    6.4 cm into a shelf (pymunk depth). 8 substeps bring all of them under 4 cm."""
+    r = stress.run_stress(64, 120, seed=0, n_workers=8, n_carts=2)
+    assert r.worst_clearance_info > -stress.PENETRATION_LIMIT, r.incidents
+
+
+# ----------------------------------------------------------------------------- sweeps
+def _has_cli() -> bool:
+    return (ROOT / "baselines" / "evaluate.py").exists() and (
+        ROOT / "configs" / "planners"
+    ).is_dir()
+
+
+needs_cli = pytest.mark.skipif(not _has_cli(), reason="the evaluation CLI is not in this checkout")
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """A tiny experiment (2 policies x 3 seeds x 2 robots) and its uninterrupted run folder."""
+    work = tmp_path_factory.mktemp("sweep")
+    kr.snapshot_code(work)  # one frozen copy of the code for every run of this module
+    exp = kr.write_experiment(work, seeds=3, max_cycles=60)
+    done = kr.run_cli(exp, work / "reference", "--workers", "1")
+    assert done.returncode == 0, done.stderr
+    return exp, work / "reference"
+
+
+@needs_cli
+def test_sigkill_mid_sweep_then_resume_equals_uninterrupted(
+    reference: tuple[Path, Path], tmp_path: Path
+) -> None:
+    """SIGKILL the CLI (and its worker processes) once episodes are stored; --resume finishes
+    with exactly the uninterrupted run's rows."""
+    exp, ref = reference
+    folder = tmp_path / "killed"
+    proc = subprocess.Popen(
+        kr.cli_args(exp, folder, "--workers", "2"), cwd=kr.CLI_ROOT, stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL, start_new_session=True,
+    )  # fmt: skip
+    deadline = time.monotonic() + 120
+    while kr.stored_episodes(folder) < 1 and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    killed_mid_run = proc.poll() is None
+    if killed_mid_run:
+        os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert killed_mid_run, "the sweep finished before it could be killed"
+    stored = kr.stored_episodes(folder)
+    assert 1 <= stored < 6
+    extra = ("--resume", "--repair") if kr.verify(folder) else ("--resume",)
+    done = kr.run_cli(exp, folder, "--workers", "2", *extra)
+    assert done.returncode == 0, done.stderr
+    assert f"{6 - stored} episodes run" in done.stdout or "--repair" in extra
+    assert kr.compare(ref, folder) == []
+
+
+def _resume_in_process(exp: Path, folder: Path, capsys: pytest.CaptureFixture[str]) -> tuple:
+    """``baselines.evaluate.main([... --resume])`` in this process: (exit status, stderr)."""
+    from baselines.evaluate import main
+
+    capsys.readouterr()
+    status = main([str(exp), "--output", str(folder), "--resume", "--no-progress"])
+    return status, capsys.readouterr().err
+
+
+@needs_cli
+@pytest.mark.parametrize(
+    "fault", ["csv_cut_mid_line", "csv_garbled_digit", "index_record_lost", "csv_rows_swapped"]
+)
+def test_corrupted_results_are_reported_not_merged(
+    reference: tuple[Path, Path], tmp_path: Path, fault: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A damaged results file makes --resume exit 2 naming the damage, files left as they were."""
+    exp, ref = reference
+    folder = tmp_path / fault
+    shutil.copytree(ref, folder)
+    kr.FAULTS[fault](folder)
+    assert kr.verify(folder) is not None
+    before = {n: (folder / n).read_bytes() for n in ("results.csv", "results.index.jsonl")}
+    status, err = _resume_in_process(exp, folder, capsys)
+    assert status == 2 and "damaged" in err, err
+    after = {n: (folder / n).read_bytes() for n in ("results.csv", "results.index.jsonl")}
+    assert after == before, "a refused resume modified the results"
+
+
+@needs_cli
+def test_repair_reruns_the_cut_episodes(reference: tuple[Path, Path], tmp_path: Path) -> None:
+    """After a cut mid-line, --resume --repair reruns the cut episode and matches the reference."""
+    exp, ref = reference
+    folder = tmp_path / "cut"
+    shutil.copytree(ref, folder)
+    kr.FAULTS["csv_cut_mid_line"](folder)
+    repaired = kr.run_cli(exp, folder, "--resume", "--repair")
+    assert repaired.returncode == 0, repaired.stderr
+    assert "1 episodes run" in repaired.stdout
+    assert kr.compare(ref, folder) == []
+    assert kr.verify(folder) is None
+
+
+@needs_cli
+def test_compare_detects_a_changed_metric(reference: tuple[Path, Path], tmp_path: Path) -> None:
+    """The comparison the sweep tests rely on does see a one-digit change in a metric."""
+    _, ref = reference
+    folder = tmp_path / "edited"
+    shutil.copytree(ref, folder)
+    kr.FAULTS["csv_garbled_digit"](folder)
+    assert kr.compare(ref, folder) != []
+
+
+@needs_cli
+def test_regression_truncated_metadata_can_be_resumed(
+    reference: tuple[Path, Path], tmp_path: Path
+) -> None:
+    """metadata.json is rewritten with a plain write_text at start and end of every run, so a
+    kill during that write leaves half a file; --resume (even --repair) then refuses with
+    "not valid JSON ... pass --overwrite", which discards every verified episode. Expected:
+    atomic writes (temp file + os.replace), or --repair rebuilding it."""
+    exp, ref = reference
+    folder = tmp_path / "meta"
+    shutil.copytree(ref, folder)
+    kr.FAULTS["metadata_truncated"](folder)
+    done = kr.run_cli(exp, folder, "--resume", "--repair")
+    assert done.returncode == 0, done.stderr
+    assert kr.compare(ref, folder) == []
+
+
+def test_regression_carts_turn_smoothly() -> None:
+    """A cart's heading jumps by up to 2.36 rad (135 degrees) in one 0.1 s step at a waypoint:
+    obstacles.py sets ``body.angle = atan2(uy, ux)``. Its corners teleport into whatever is
+    beside it (64 robots, 8 substeps: a 7.3 cm robot-cart overlap at step 1960). Expected: the
+    heading turns at a bounded rate (here: at most 5 rad/s)."""
+    import acodwa_env
+
+    env = acodwa_env.parallel_env(n_robots=1, obstacles={"n_carts": 2}, max_cycles=10_000)
+    env.reset(seed=0)
+    world = env.unwrapped.world
+    prev = [o.body.angle for o in world.obstacles]
+    worst = 0.0
+    for _ in range(300):
+        env.step({a: [0.0, 0.0] for a in env.agents})
+        cur = [o.body.angle for o in world.obstacles]
+        turns = [
+            abs((c - p + math.pi) % (2 * math.pi) - math.pi) for c, p in zip(cur, prev, strict=True)
+        ]
+        worst = max(worst, *turns)
+        prev = cur
+    assert worst <= 0.5, f"a cart turned {worst:.2f} rad in one control step"
+
+
+def test_regression_min_clearance_reports_shelf_overlap() -> None:
+    """Shelf overlap reads negative, and a start whose footprint overlaps a shelf is refused.
+
+    Was: ``min_clearance`` sampled an unsigned field (0 inside shelves), so a robot 30 cm inside
+    a shelf reported 0.0, and the start was accepted because only its centre cell was checked.
+    """
+    import acodwa_env
+    from acodwa_env.errors import TaskError
+    from acodwa_env.sim.world import World
+
+    # cell (1, 4) of small_warehouse_12x12 is free and (2, 4) a shelf: its face is at x = 2.0
+    kw = {"layout": "small_warehouse_12x12", "n_robots": 1}
+    tasks = {"starts": [(1.95, 4.5, 0.0)], "goals": [(1.5, 10.5)]}
+    with pytest.raises(TaskError, match="overlaps"):
+        acodwa_env.parallel_env(**kw, tasks=tasks).reset(seed=0)
+    env = acodwa_env.parallel_env(**kw)
+    world = World(
+        env.layout, env.config, np.array([[1.95, 4.5, 0.0]]), [], np.random.default_rng(0)
+    )
+    poses, _ = world.state()
+    clearance = world.clearance(poses, world.bodies(poses), np.ones(1, bool))
+    assert clearance[0] == pytest.approx(-0.30, abs=0.03)
