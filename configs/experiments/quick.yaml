@@ -6,15 +6,15 @@ scenarios:
   # the paper's site, one robot corner to corner (start (0.5, 0.5, 0), goal (29.5, 29.5))
   single:
     env: configs/env/paper_single.yaml
-    overrides: {n_robots: 1}  # start/goal and max_cycles (T_max 90 s) come from the file
-  # four robots in handling mode with two walking workers, one simulated minute
+    overrides: {n_robots: 1}  # start/goal and max_cycles (T_max 110 s) come from the file
+  # four robots in handling mode with two walking workers, 40 simulated seconds
   multi4:
     env: configs/env/paper_multi.yaml
     overrides:
       n_robots: 4
       tasks.mode: handling
       obstacles.n_workers: 2
-      max_cycles: 600
+      max_cycles: 400
 policies: [aco_dwa, aco_dwa_fixed, aco, ga, dwa, astar_dwa, random]
 seeds: {count: 3, base: 0}
 baseline: aco_dwa
