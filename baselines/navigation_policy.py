@@ -111,6 +111,16 @@ def speed_cap(
     return min(cap, limits.v_max)
 
 
+def _budget_key(planner: GlobalPlanner | None) -> str | None:
+    """The name of the planner's iteration budget in its ``params`` (None if it has none)."""
+    params = getattr(planner, "params", None)
+    if isinstance(params, dict):
+        for key in ("n_iterations", "n_generations"):
+            if key in params:
+                return key
+    return None
+
+
 def _nearest_free(grid: OccupancyGrid, cell: Cell) -> Cell:
     """The free cell nearest to ``cell`` (itself if free)."""
     if grid.is_free(cell):
@@ -156,6 +166,11 @@ class NavigationPolicy:
             planner with ``heuristic_weight`` (ACO).
         gap_kappa: κ of the gap heuristic.
         gap_radius: sensing radius of ζ_static, m.
+        replan_iterations: iteration budget of every global plan after the first of an
+            episode (new tasks in handling mode, blocked replans); the first plan keeps the
+            planner's full budget (the paper's 800, whose convergence the evaluation reports).
+            None: every plan uses the full budget. Needs a planner with an iteration budget
+            (ACO ``n_iterations``, GA ``n_generations``).
     """
 
     def __init__(
@@ -182,6 +197,7 @@ class NavigationPolicy:
         global_gap_heuristic: bool = False,
         gap_kappa: float = 0.5,
         gap_radius: float = 3.0,
+        replan_iterations: int | None = None,
     ) -> None:
         if lookahead <= 0 or replan_block_time <= 0:
             raise ConfigError(f"lookahead and replan_block_time must be > 0, got {lookahead}")
@@ -205,6 +221,19 @@ class NavigationPolicy:
             raise ConfigError("global_gap_heuristic needs the ACO global planner")
         self.global_gap_heuristic, self.gap_kappa = global_gap_heuristic, gap_kappa
         self.gap_radius = gap_radius
+        self._budget_key = _budget_key(global_planner)
+        if replan_iterations is not None:
+            if isinstance(replan_iterations, bool) or int(replan_iterations) != replan_iterations:
+                raise ConfigError(f"replan_iterations must be an int, got {replan_iterations!r}")
+            if replan_iterations < 1:
+                raise ConfigError(f"replan_iterations must be >= 1, got {replan_iterations}")
+            if self._budget_key is None:
+                raise ConfigError(
+                    "replan_iterations needs a global planner with an iteration budget "
+                    "(ACO n_iterations, GA n_generations)"
+                )
+            replan_iterations = int(replan_iterations)
+        self.replan_iterations = replan_iterations
         try:
             self.source = ObstacleSource(obstacle_source, track=track_obstacles, tracker=tracker)
             self.traffic = None if traffic is None else TrafficRules(**traffic)
@@ -262,7 +291,7 @@ class NavigationPolicy:
                     occ[c[1], c[0]] = True
             grid = OccupancyGrid(occ, grid.resolution, grid.origin)
         try:
-            result = self.global_planner.plan(grid, start, goal, self._rng)
+            result = self._run_planner(grid, start, goal, first=reason == "reset")
         except PlanningError as exc:
             if reason == "replan" and self.path is not None:
                 return  # keep the previous path
@@ -281,6 +310,20 @@ class NavigationPolicy:
             pts = prune_line_of_sight(pts, self.field, margin=self.prune_margin)
         self.path = pts
         self.plans.append(self._plan_stats(result, reason))
+
+    def _run_planner(
+        self, grid: OccupancyGrid, start: Cell, goal: Cell, *, first: bool
+    ) -> PlanResult:
+        """One global plan; after the first of the episode with ``replan_iterations``."""
+        planner, key = self.global_planner, self._budget_key
+        if first or self.replan_iterations is None or key is None:
+            return planner.plan(grid, start, goal, self._rng)  # type: ignore[union-attr]
+        full = planner.params[key]  # type: ignore[union-attr]
+        planner.params[key] = min(self.replan_iterations, full)  # type: ignore[union-attr]
+        try:
+            return planner.plan(grid, start, goal, self._rng)  # type: ignore[union-attr]
+        finally:
+            planner.params[key] = full  # type: ignore[union-attr]
 
     @staticmethod
     def _plan_stats(r: PlanResult, reason: str) -> dict[str, Any]:

@@ -78,6 +78,9 @@ class NavigationSpec(_Strict):
     prune_margin: float | None = Field(
         None, gt=0, description="follow the line-of-sight-pruned path (clearance, m); None: off"
     )
+    replan_iterations: int | None = Field(
+        None, ge=1, description="iterations of every global plan after the first; None: full"
+    )
 
 
 class PlannerConfig(_Strict):

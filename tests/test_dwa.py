@@ -286,8 +286,12 @@ def test_numba_and_numpy_backends_agree_on_candidate_scores():
         out.append((r, scores, dec))
     (r1, s1, d1), (r2, s2, d2) = out
     assert np.isfinite(r1.t_hit).any()  # the scene has contacts to agree on
-    for a in ("x", "y", "theta", "clearance", "t_hit", "d_free"):
+    for a in ("x", "y", "theta", "clearance", "t_hit", "d_free", "t_hit_dynamic"):
         np.testing.assert_allclose(getattr(r1, a), getattr(r2, a), atol=1e-9)
+    assert np.isfinite(r1.t_hit_dynamic).any()
+    # the kernel's dynamic clearance is exact below DYN_EXACT (0.5 m)
+    low = np.minimum(r2.min_dynamic_clearance, 0.5)
+    np.testing.assert_allclose(np.minimum(r1.min_dynamic_clearance, 0.5), low, atol=1e-9)
     for k in s1:
         np.testing.assert_allclose(s1[k], s2[k], atol=1e-9)
     assert (d1.v, d1.w) == pytest.approx((d2.v, d2.w))
@@ -312,3 +316,85 @@ def test_min_span_keeps_small_clearance_differences_small():
     c = np.array([0.51, 0.55, 0.59])
     assert normalise(c, mask, "minmax")[2] == pytest.approx(1.0)
     assert normalise(c, mask, "minmax", 0.3)[2] == pytest.approx(0.08 / 0.3)
+
+
+def _oncoming(ctx, pose, centre, vel):
+    scan = scan_for(ctx, pose, circles=[(*centre, 0.3)])
+    return replace(scan, dynamic_velocities=np.tile(vel, (len(scan.dynamic_points), 1)))
+
+
+def test_dynamic_ttc_removes_candidates_that_reach_a_moving_obstacle():
+    """Eq 15 lets a fast candidate approach an oncoming robot (it could brake); the TTC rule not."""
+    ctx = open_context()
+    pose = (5.0, 5.0, 0.0)
+    scan = _oncoming(ctx, pose, (8.0, 5.0), (-1.5, 0.0))  # 2.3 m ahead, closing at 1.5 m/s
+    plain = DynamicWindowController(dynamic_inflation=0.1)
+    ttc = DynamicWindowController(dynamic_inflation=0.1, dynamic_ttc=1.5)
+    for d in (plain, ttc):
+        d.reset(ctx)
+    r = ttc.evaluate(pose, *ttc.sample(1.0, 0.0), scan)
+    assert np.isfinite(r.t_hit_dynamic).all() and (r.t_hit_dynamic < 1.5).any()
+    np.testing.assert_array_equal(np.isfinite(r.t_hit_dynamic), np.isfinite(r.t_hit))
+    a = plain.compute(pose, (1.0, 0.0), (15.0, 5.0), scan)
+    b = ttc.compute(pose, (1.0, 0.0), (15.0, 5.0), scan)
+    assert b.n_admissible < a.n_admissible
+    assert b.v < a.v or b.recovery == "brake"
+    # a static shelf in the same place does not trigger the rule (only dynamic points do)
+    occ = np.zeros((10, 20), dtype=bool)
+    occ[4:6, 6] = True
+    sctx = make_context(occ, start=pose)
+    s = DynamicWindowController(dynamic_ttc=1.5)
+    s.reset(sctx)
+    rs = s.evaluate(pose, *s.sample(1.0, 0.0), scan_for(sctx, pose))
+    assert not np.isfinite(rs.t_hit_dynamic).any() and np.isfinite(rs.t_hit).any()
+
+
+def test_dynamic_ttc_stops_creeping_into_a_robot_in_contact():
+    """Two robots nose to nose (inside the margin): the robot never drives towards the other."""
+    ctx = open_context()
+    pose = (5.0, 5.0, 0.0)
+    scan = scan_for(ctx, pose, circles=[(5.75, 5.0, 0.35)])  # 0.05 m in front of the bumper
+    d = DynamicWindowController(dynamic_inflation=0.1, dynamic_ttc=1.5)
+    d.reset(ctx)
+    for _ in range(40):
+        dec = d.compute(pose, (0.0, 0.0), (15.0, 5.0), scan)
+        assert dec.v == 0.0  # never drives into it
+        if dec.recovery in ("rotate", "wait"):
+            break
+    r = d.evaluate(pose, np.array([0.05, 0.0]), np.array([0.0, 0.0]), scan)
+    assert r.t_hit_dynamic[0] < 1.5 and not np.isfinite(r.t_hit_dynamic[1])  # creep vs stand
+
+
+def test_rotation_in_place_avoids_sweeping_into_a_dynamic_obstacle():
+    ctx = open_context()
+    pose = (5.0, 5.0, 0.0)
+    d = DynamicWindowController(dynamic_ttc=1.5)
+    d.reset(ctx)
+    # the target is on the left; a robot beside the front-left corner: turn right instead
+    scan = scan_for(ctx, pose, circles=[(5.2, 5.6, 0.2)])
+    r = d.evaluate(pose, np.zeros(1), np.zeros(1), scan)
+    dec = d._rotate(pose, 0.0, (5.0, 9.0), r, d.weights, 0, scan)
+    assert dec.recovery == "rotate" and dec.w < 0
+    # a robot beside each front corner: wait
+    scan = scan_for(ctx, pose, circles=[(5.2, 5.6, 0.2), (5.2, 4.4, 0.2)])
+    dec = d._rotate(pose, 0.0, (5.0, 9.0), r, d.weights, 0, scan)
+    assert dec.recovery == "wait" and dec.v == 0.0 and dec.w == 0.0
+
+
+def test_dynamic_brake_caps_speed_before_an_obstacle_ahead():
+    ctx = open_context()
+    pose = (5.0, 5.0, 0.0)
+    d = DynamicWindowController(dynamic_brake=True)
+    d.reset(ctx)
+    free = scan_for(ctx, pose)
+    assert d.brake_speed(pose, free) == math.inf
+    ahead = scan_for(ctx, pose, circles=[(7.0, 5.0, 0.3)])  # gap 1.7 - 0.4 - 0.4 = 0.9 m
+    assert d.brake_speed(pose, ahead) == pytest.approx(math.sqrt(2 * 0.9), abs=0.05)
+    beside = scan_for(ctx, pose, circles=[(6.0, 6.4, 0.3)])  # out of the corridor
+    assert d.brake_speed(pose, beside) == math.inf
+    closing = _oncoming(ctx, pose, (7.0, 5.0), (-1.0, 0.0))
+    assert d.brake_speed(pose, closing) == pytest.approx(math.sqrt(0.9), abs=0.05)
+    dec = d.compute(pose, (2.0, 0.0), (15.0, 5.0), closing)
+    assert dec.v <= 1.9 + 1e-9  # braking from 2 m/s
+    with pytest.raises(ConfigError):
+        DynamicWindowController(dynamic_ttc=0.0)

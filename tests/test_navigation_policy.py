@@ -114,6 +114,36 @@ def test_act_replans_on_new_goal_and_reports_overlay():
     assert len(ov["polylines"]) == 2 and all(pl[0].shape[1] == 2 for pl in ov["polylines"])
 
 
+def test_replan_iterations_first_plan_full_budget_later_plans_reduced():
+    ctx = _corridor_context()
+    lidar = np.full(ctx.ray_angles.size, ctx.lidar.range)
+    pose = np.array([0.5, 0.5, 0.0])
+    for name, key in (("aco_dwa", "n_iterations"), ("ga", "n_generations")):
+        p = make_policy(name, **{f"global_planner.params.{key}": 60,
+                                 "navigation.replan_iterations": 20})  # fmt: skip
+        assert p.replan_iterations == 20
+        p.reset(ctx, seed=3)
+        p.act(_observation(pose, (11.5, 4.5), lidar))  # new task
+        p._plan(pose[:2], reason="replan")  # a blocked replan
+        plans = p.stats()["plans"]
+        assert [pl["iterations"] for pl in plans] == [60, 20, 20]
+        assert [pl["reason"] for pl in plans] == ["reset", "new_goal", "replan"]
+        assert p.global_planner.params[key] == 60  # the full budget is restored
+        p.reset(ctx, seed=3)  # a new episode plans with the full budget again
+        assert p.stats()["plans"][0]["iterations"] == 60
+    full = make_policy("aco_dwa", **{"global_planner.params.n_iterations": 30,
+                                     "navigation.replan_iterations": None})  # fmt: skip
+    full.reset(ctx, seed=3)
+    full.act(_observation(pose, (11.5, 4.5), lidar))
+    assert [pl["iterations"] for pl in full.stats()["plans"]] == [30, 30]
+    for name in ("aco", "aco_dwa", "aco_dwa_fixed", "aco_dwa_camera", "ga"):
+        assert make_policy(name).replan_iterations == 200
+    with pytest.raises(ConfigError, match="iteration budget"):
+        make_policy("astar_dwa", **{"navigation.replan_iterations": 50})
+    with pytest.raises(ConfigError, match="replan_iterations"):
+        make_policy("aco", **{"navigation.replan_iterations": 0})
+
+
 def test_deterministic_for_a_seed():
     ctx = _corridor_context()
     runs = []

@@ -128,6 +128,10 @@ class Rollouts:
         min_clearance: (n,) minimum over the trajectory, metres.
         t_hit: (n,) first time the clearance is <= 0 (inf if never), s.
         d_free: (n,) arc length travelled before the contact, metres (inf if none) (eq 15).
+        t_hit_dynamic: (n,) first time the clearance to the predicted *dynamic* points alone is
+            a hit (inf if never; same "deeper than now" rule as ``t_hit``), or None.
+        min_dynamic_clearance: (n,) minimum clearance to the predicted dynamic points (capped:
+            exact below ~0.5 m), or None.
     """
 
     v: NDArray[np.float64]
@@ -141,9 +145,46 @@ class Rollouts:
     min_clearance: NDArray[np.float64]
     t_hit: NDArray[np.float64]
     d_free: NDArray[np.float64]
+    t_hit_dynamic: NDArray[np.float64] | None = None
+    min_dynamic_clearance: NDArray[np.float64] | None = None
 
     def __len__(self) -> int:
         return int(self.v.size)
+
+
+def dynamic_clearance(
+    x: NDArray[np.float64],
+    y: NDArray[np.float64],
+    theta: NDArray[np.float64],
+    footprint: Footprint,
+    dynamic_points: NDArray[np.float64],
+    dynamic_inflation: float = 0.0,
+    *,
+    velocities: NDArray[np.float64] | None = None,
+    times: NDArray[np.float64] | None = None,
+    inflation_rate: float = 0.0,
+) -> NDArray[np.float64]:
+    """Clearance of the inflated footprint to the (predicted) dynamic points only (inf if none).
+
+    Arguments as :func:`footprint_clearance`; the margin is
+    ``dynamic_inflation + inflation_rate·t``.
+    """
+    if not dynamic_points.size:
+        return np.full(np.shape(x), np.inf)
+    hl, hw = footprint.half_length, footprint.half_width
+    if times is None:
+        d = rectangle_point_distance(x, y, theta, dynamic_points, hl, hw)
+        return d - dynamic_inflation
+    c, s = np.cos(theta)[..., None], np.sin(theta)[..., None]
+    tt = np.broadcast_to(np.asarray(times, dtype=np.float64), x.shape)[..., None]
+    vel = np.zeros_like(dynamic_points) if velocities is None else velocities
+    dx = dynamic_points[:, 0] + vel[:, 0] * tt - x[..., None]
+    dy = dynamic_points[:, 1] + vel[:, 1] * tt - y[..., None]
+    ax = np.abs(dx * c + dy * s) - hl
+    ay = np.abs(dy * c - dx * s) - hw
+    outside = np.hypot(np.maximum(ax, 0.0), np.maximum(ay, 0.0))
+    d = (outside + np.minimum(np.maximum(ax, ay), 0.0)).min(axis=-1)
+    return d - (dynamic_inflation + inflation_rate * tt[..., 0])
 
 
 def footprint_clearance(
@@ -188,20 +229,11 @@ def footprint_clearance(
     ky = y[..., None] + k[:, 0] * s + k[:, 1] * c
     clear = np.minimum(clear, field.query(kx, ky).min(axis=-1))
     if dynamic_points.size:
-        hl, hw = footprint.half_length, footprint.half_width
-        if times is None:
-            d = rectangle_point_distance(x, y, theta, dynamic_points, hl, hw)
-            return np.minimum(clear, d - dynamic_inflation)
-        tt = np.broadcast_to(np.asarray(times, dtype=np.float64), x.shape)[..., None]
-        vel = np.zeros_like(dynamic_points) if velocities is None else velocities
-        dx = dynamic_points[:, 0] + vel[:, 0] * tt - x[..., None]
-        dy = dynamic_points[:, 1] + vel[:, 1] * tt - y[..., None]
-        ax = np.abs(dx * c + dy * s) - hl
-        ay = np.abs(dy * c - dx * s) - hw
-        outside = np.hypot(np.maximum(ax, 0.0), np.maximum(ay, 0.0))
-        d = (outside + np.minimum(np.maximum(ax, ay), 0.0)).min(axis=-1)
-        margin = dynamic_inflation + inflation_rate * tt[..., 0]
-        clear = np.minimum(clear, d - margin)
+        d = dynamic_clearance(
+            x, y, theta, footprint, dynamic_points, dynamic_inflation,
+            velocities=velocities, times=times, inflation_rate=inflation_rate,
+        )  # fmt: skip
+        clear = np.minimum(clear, d)
     return clear
 
 

@@ -73,6 +73,19 @@ class DynamicWindowController:
         dynamic_inflation: extra margin around dynamic points, m.
         inflation_rate: growth of the dynamic margin per second of prediction, m/s.
         predict_dynamic: move dynamic points along their estimated velocities in the rollout.
+        dynamic_ttc: remove from U every candidate whose footprint comes within the dynamic
+            margin of a (predicted) dynamic obstacle in less than this many seconds, in every
+            tier (no eq-15 exemption: braking does not stop an obstacle that moves towards the
+            robot). When U is then empty the robot brakes and waits (the tracker's TTC stop);
+            rotation in place is also checked. None: off (the eq-15 tier may approach a robot).
+        dynamic_brake: cap the speed so that the robot can stop before a dynamic obstacle in
+            the corridor ahead (points within half the width + ``dynamic_brake_corridor`` of the
+            heading line): u ≤ √(2·a_brake·(d − buffer)) with d the gap from the front edge and
+            buffer ``dynamic_brake_buffer``; an obstacle closing in (tracked velocity along the
+            line < −0.2 m/s) halves the available distance (both robots brake). Off: the
+            speed cap comes from the path only.
+        dynamic_brake_corridor: lateral margin of that corridor, m.
+        dynamic_brake_buffer: distance kept to the obstacle after braking, m.
         hard_speed_cap: remove candidates faster than ``speed_cap`` from U (the slowest row of
             the window stays when braking cannot reach the cap in one step); the velocity
             critic alone is a soft preference that the robot overrides at corners.
@@ -106,6 +119,10 @@ class DynamicWindowController:
         dynamic_inflation: float = 0.05,
         inflation_rate: float = 0.0,
         predict_dynamic: bool = True,
+        dynamic_ttc: float | None = None,
+        dynamic_brake: bool = False,
+        dynamic_brake_corridor: float = 0.3,
+        dynamic_brake_buffer: float = 0.4,
         hard_speed_cap: bool = True,
         min_span: Mapping[str, float] | None = None,
         backend: str = "numba",
@@ -121,6 +138,8 @@ class DynamicWindowController:
             raise ConfigError(f"need 0 < rollout_dt <= horizon, got {rollout_dt}, {horizon}")
         if normalisation not in ("minmax", "sum"):
             raise ConfigError(f"normalisation must be 'minmax' or 'sum', got {normalisation!r}")
+        if dynamic_ttc is not None and not dynamic_ttc > 0:
+            raise ConfigError(f"dynamic_ttc must be > 0 or None, got {dynamic_ttc}")
         if backend not in BACKENDS:
             raise ConfigError(f"backend must be one of {BACKENDS}, got {backend!r}")
         w = dict(NOMINAL_WEIGHTS if weights is None else weights)
@@ -143,6 +162,12 @@ class DynamicWindowController:
         self.inflation, self.n_circles = inflation, n_circles
         self.dynamic_inflation = dynamic_inflation
         self.inflation_rate, self.predict_dynamic = inflation_rate, predict_dynamic
+        self.dynamic_ttc = dynamic_ttc
+        self.dynamic_brake = dynamic_brake
+        self.dynamic_brake_corridor, self.dynamic_brake_buffer = (
+            dynamic_brake_corridor,
+            dynamic_brake_buffer,
+        )
         self.backend, self.hard_speed_cap = backend, hard_speed_cap
         self.min_span = dict(MIN_SPAN if min_span is None else min_span)
         self.evaluator: RolloutEvaluator | None = None
@@ -157,6 +182,7 @@ class DynamicWindowController:
         self.field: Any = None
         self.goal_tolerance = 0.3
         self._stall = 0.0
+        self._wait = self._spin = 0.0
         self.last: Decision | None = None
 
     def reset(self, context: EpisodeContext) -> None:
@@ -169,6 +195,7 @@ class DynamicWindowController:
         )
         self.field = static_distance_field(context.layout.grid, self.field_resolution)
         self._stall = 0.0
+        self._wait = self._spin = 0.0
         self.last = None
         if self.weight_adapter is not None:
             self.weight_adapter.reset(context)
@@ -226,6 +253,32 @@ class DynamicWindowController:
             ok &= np.abs(r.w) <= np.sqrt(2.0 * self.limits.alpha * phi_free) + 1e-9
         return ok
 
+    def brake_speed(self, pose: Sequence[float], scan: Scan) -> float:
+        """Highest speed that still stops short of the dynamic obstacles ahead (``dynamic_brake``).
+
+        Points in the corridor ahead (|lateral| ≤ W/2 + ``dynamic_brake_corridor``, along the
+        heading) at a gap d from the inflated front edge give √(2·a_brake·(d − buffer)), halved
+        distance when the point's tracked velocity closes in faster than 0.2 m/s.
+        """
+        pts = scan.dynamic_points
+        if not len(pts):
+            return math.inf
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        rel = pts - np.asarray(pose[:2], dtype=np.float64)
+        along = rel[:, 0] * c + rel[:, 1] * s
+        lateral = np.abs(rel[:, 1] * c - rel[:, 0] * s)
+        fp = self.footprint
+        inside = (along > 0) & (lateral <= fp.half_width + self.dynamic_brake_corridor)
+        if not inside.any():
+            return math.inf
+        gap = along[inside] - fp.half_length - self.dynamic_brake_buffer
+        if scan.dynamic_velocities is not None:
+            vel = scan.dynamic_velocities[inside]
+            closing = (vel[:, 0] * c + vel[:, 1] * s) < -0.2
+            gap = np.where(closing, 0.5 * gap, gap)
+        d = max(float(gap.min()), 0.0)
+        return math.sqrt(2.0 * self.limits.a_brake * d)
+
     # ------------------------------------------------------------------ decision
     def compute(
         self,
@@ -253,6 +306,9 @@ class DynamicWindowController:
             The :class:`Decision`.
         """
         v_c, w_c = float(velocity[0]), float(velocity[1])
+        if self.dynamic_brake:
+            brake = self.brake_speed(pose, scan)
+            speed_cap = brake if speed_cap is None else min(float(speed_cap), brake)
         v, w = self.sample(v_c, w_c)
         r = self.evaluate(pose, v, w, scan)
         ctx = CriticContext(
@@ -271,6 +327,8 @@ class DynamicWindowController:
         ok = self.admissible(r)
         for s in scores.values():
             ok &= np.isfinite(s)
+        if self.dynamic_ttc is not None and r.t_hit_dynamic is not None:
+            ok &= ~(r.t_hit_dynamic < self.dynamic_ttc)
         if self.prefer_collision_free:
             free = ok & ~np.isfinite(r.t_hit)
             if free.any():
@@ -289,7 +347,7 @@ class DynamicWindowController:
                 ok &= extra
         n_ok = int(ok.sum())
         if n_ok == 0:
-            return self._recover(pose, v_c, w_c, target, r, weights)
+            return self._recover(pose, v_c, w_c, target, r, weights, scan)
         norm = {
             k: normalise(s, ok, self.normalisation, self.min_span.get(k, 0.0))
             for k, s in scores.items()
@@ -305,7 +363,7 @@ class DynamicWindowController:
         stopped = abs(v_c) < 0.05 and abs(w_c) < 0.1 and (vb < 0.02 or abs(v_c) < 0.5 * vb)
         self._stall = self._stall + self.dt if stopped else 0.0
         if self._stall > self.stall_time:
-            return self._rotate(pose, w_c, target, r, weights, n_ok)
+            return self._rotate(pose, w_c, target, r, weights, n_ok, scan)
         traj = np.vstack([[r.start[0], r.start[1]], np.stack([r.x[best], r.y[best]], axis=1)])
         breakdown = {k: (float(scores[k][best]), float(norm[k][best])) for k in scores}
         self.last = Decision(vb, wb, traj, len(r), n_ok, weights, breakdown)
@@ -319,6 +377,7 @@ class DynamicWindowController:
         target: Sequence[float],
         r: Rollouts,
         weights: dict[str, float],
+        scan: Scan | None = None,
     ) -> Decision:
         """U = ∅ (eq 17): brake at a_brake along the current arc; rotate in place after a stall.
 
@@ -328,7 +387,7 @@ class DynamicWindowController:
         """
         self._stall += self.dt
         if self._stall > self.stall_time:
-            return self._rotate(pose, w_c, target, r, weights, 0)
+            return self._rotate(pose, w_c, target, r, weights, 0, scan)
         vb = max(self.limits.v_min, v_c - self.limits.a_brake * self.dt)
         wb = w_c * vb / v_c if v_c > 0.05 else 0.0
         wb = min(max(wb, w_c - self.limits.alpha * self.dt), w_c + self.limits.alpha * self.dt)
@@ -343,10 +402,39 @@ class DynamicWindowController:
         r: Rollouts,
         weights: dict[str, float],
         n_ok: int,
+        scan: Scan | None = None,
     ) -> Decision:
+        """Rotation in place towards the target after a stall.
+
+        With ``dynamic_ttc`` the turn is rolled out first (both directions): a turn that sweeps
+        a corner into a dynamic obstacle within ``dynamic_ttc`` is not taken; when neither
+        direction is clear the robot waits (``recovery == "wait"``).
+        """
         bearing = math.atan2(target[1] - pose[1], target[0] - pose[0]) - pose[2]
         sign = 1.0 if math.remainder(bearing, 2 * math.pi) >= 0 else -1.0
         wb = sign * min(self.limits.w_max, abs(w_c) + self.limits.alpha * self.dt)
+        if self.dynamic_ttc is not None and scan is not None and len(scan.dynamic_points):
+            spin = self.evaluate(pose, np.zeros(2), np.array([wb, -wb]), scan)
+            clear = ~(spin.t_hit_dynamic < self.dynamic_ttc)
+            if not clear[0]:
+                if not clear[1]:
+                    self._wait += self.dt
+                    if self._wait <= self.stall_time:
+                        self.last = Decision(0.0, 0.0, self._arc(pose, 0.0, 0.0), len(r), n_ok,
+                                             weights, {}, "wait")  # fmt: skip
+                        return self.last
+                    # boxed in (two robots nose to nose cannot back up, v_min = 0): after
+                    # waiting, turn the way that touches later, and keep turning that way
+                    # until a turn is clear, so that the standoff ends
+                    if self._spin == 0.0:
+                        later = spin.t_hit_dynamic[1] > spin.t_hit_dynamic[0]
+                        self._spin = -sign if later else sign
+                    wb = self._spin * abs(wb)
+                    self.last = Decision(0.0, wb, self._arc(pose, 0.0, wb), len(r), n_ok,
+                                         weights, {}, "rotate")  # fmt: skip
+                    return self.last
+                wb = -wb
+        self._wait, self._spin = 0.0, 0.0
         self.last = Decision(0.0, wb, self._arc(pose, 0.0, wb), len(r), n_ok, weights, {}, "rotate")
         return self.last
 

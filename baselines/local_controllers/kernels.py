@@ -22,6 +22,8 @@ from numba import njit
 from numpy.typing import NDArray
 
 _W_EPS = 1e-6  # as acodwa_env.kinematics.unicycle_step
+#: the clearance to dynamic points is exact below this (farther points are skipped), m
+DYN_EXACT = 0.5
 
 
 @njit(cache=True, inline="always")
@@ -46,19 +48,22 @@ def _pose_clearance(  # type: ignore[no-untyped-def]
         bx, by = probes[p, 0], probes[p, 1]
         m = min(m, _field(values, ox, oy, res, x + bx * c - by * s, y + bx * s + by * c))
     margin = infl + rate * tk
-    reach = math.sqrt(hl * hl + hw * hw) + margin  # no point farther than m + reach matters
+    reach = math.sqrt(hl * hl + hw * hw) + margin
+    md = math.inf
     for p in range(pts.shape[0]):
         dx = pts[p, 0] + pvel[p, 0] * tk - x
         dy = pts[p, 1] + pvel[p, 1] * tk - y
-        far = m + reach
-        if far > 0.0 and dx * dx + dy * dy > far * far:
+        # no point farther than reach + max(min clearance so far, DYN_EXACT) matters: the
+        # combined clearance stays exact, the dynamic one is exact below DYN_EXACT
+        far = max(min(m, md), DYN_EXACT) + reach
+        if dx * dx + dy * dy > far * far:
             continue
         ax = abs(dx * c + dy * s) - hl
         ay = abs(dy * c - dx * s) - hw
         ox_, oy_ = max(ax, 0.0), max(ay, 0.0)
         d = math.sqrt(ox_ * ox_ + oy_ * oy_) + min(max(ax, ay), 0.0)
-        m = min(m, d - margin)
-    return m
+        md = min(md, d - margin)
+    return min(m, md), md
 
 
 @njit(cache=True)
@@ -76,13 +81,16 @@ def rollout_clearance(  # type: ignore[no-untyped-def]
     ``rate`` per second.
 
     Returns:
-        x, y, theta, clearance (each (n, T)) and the clearance at the start pose.
+        x, y, theta, clearance, dynamic clearance (each (n, T)), the clearance and the dynamic
+        clearance at the start pose. The dynamic clearance (to the predicted points alone) is
+        exact below ``DYN_EXACT`` and may be any larger value (or inf) above it.
     """
     n, nt = v.size, t.size
     xs = np.empty((n, nt))
     ys = np.empty((n, nt))
     ths = np.empty((n, nt))
     cl = np.empty((n, nt))
+    cld = np.empty((n, nt))
     s0, c0 = math.sin(th0), math.cos(th0)
     for i in range(n):
         vi, wi = v[i], w[i]
@@ -97,15 +105,15 @@ def rollout_clearance(  # type: ignore[no-untyped-def]
                 x = x0 + vi / wi * (math.sin(th) - s0)
                 y = y0 - vi / wi * (math.cos(th) - c0)
             xs[i, k], ys[i, k], ths[i, k] = x, y, th
-            cl[i, k] = _pose_clearance(
+            cl[i, k], cld[i, k] = _pose_clearance(
                 x, y, th, tk, offsets, radius, probes, hl, hw, values, ox, oy, res, pts, pvel,
                 infl, rate,
             )  # fmt: skip
-    start = _pose_clearance(
+    start, start_d = _pose_clearance(
         x0, y0, th0, 0.0, offsets, radius, probes, hl, hw, values, ox, oy, res, pts, pvel, infl,
         rate,
     )  # fmt: skip
-    return xs, ys, ths, cl, start
+    return xs, ys, ths, cl, cld, start, start_d
 
 
 @njit(cache=True)

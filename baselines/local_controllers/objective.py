@@ -54,7 +54,8 @@ class Decision:
         n_admissible: |U| (eq 17).
         weights: the (l, m, n, ...) weights used, by critic name.
         breakdown: per critic, the chosen candidate's raw and normalised score.
-        recovery: None, ``"brake"`` (U empty) or ``"rotate"`` (stall escape).
+        recovery: None, ``"brake"`` (U empty), ``"rotate"`` (stall escape) or ``"wait"`` (a
+            turn in place would sweep into a dynamic obstacle, ``dynamic_ttc``).
     """
 
     v: float

@@ -23,7 +23,12 @@ from numpy.typing import NDArray
 from acodwa_env.grid import DistanceField
 from acodwa_env.kinematics import unicycle_step
 from baselines.local_controllers import kernels
-from baselines.local_controllers.critics import Footprint, Rollouts, footprint_clearance
+from baselines.local_controllers.critics import (
+    Footprint,
+    Rollouts,
+    dynamic_clearance,
+    footprint_clearance,
+)
 
 BACKENDS = ("numba", "numpy")
 
@@ -97,7 +102,7 @@ class RolloutEvaluator:
         )
         fp = self.footprint
         if self.backend == "numba":
-            x, y, th, clear, c0 = kernels.rollout_clearance(
+            x, y, th, clear, cdyn, c0, c0d = kernels.rollout_clearance(
                 x0, y0, th0, np.ascontiguousarray(v, dtype=np.float64),
                 np.ascontiguousarray(w, dtype=np.float64), self.t, self._offsets, fp.radius,
                 self._probes, fp.half_length, fp.half_width, self._values,
@@ -117,9 +122,25 @@ class RolloutEvaluator:
                     self.dynamic_inflation, times=np.zeros(1), **kw,
                 )[0]
             )  # fmt: skip
+            cdyn = dynamic_clearance(x, y, th, fp, pts, self.dynamic_inflation, times=self.t, **kw)
+            c0d = float(
+                dynamic_clearance(
+                    np.array([x0]), np.array([y0]), np.array([th0]), fp, pts,
+                    self.dynamic_inflation, times=np.zeros(1), **kw,
+                )[0]
+            )  # fmt: skip
+        t_hit = self._first_hit(clear, c0)
+        d_free = np.where(np.isfinite(t_hit), np.abs(v) * np.where(np.isfinite(t_hit), t_hit, 0.0),
+                          np.inf)  # fmt: skip
+        t_dyn = self._first_hit(cdyn, c0d)
+        return Rollouts(v, w, self.t, x, y, th, (x0, y0, th0), clear, clear.min(axis=1), t_hit,
+                        d_free, t_dyn, cdyn.min(axis=1))  # fmt: skip
+
+    def _first_hit(self, clear: NDArray[np.float64], c0: float) -> NDArray[np.float64]:
+        """First sample time where ``clear`` is a hit, inf if none.
+
+        A hit is clearance <= 0, or deeper than ``c0`` when the start is already in contact.
+        """
         hit = clear <= min(0.0, c0 - 0.01)
         any_hit = hit.any(axis=1)
-        t_hit = np.where(any_hit, self.t[np.argmax(hit, axis=1)], np.inf)
-        d_free = np.where(any_hit, np.abs(v) * np.where(any_hit, t_hit, 0.0), np.inf)
-        return Rollouts(v, w, self.t, x, y, th, (x0, y0, th0), clear, clear.min(axis=1), t_hit,
-                        d_free)  # fmt: skip
+        return np.where(any_hit, self.t[np.argmax(hit, axis=1)], np.inf)

@@ -19,6 +19,8 @@ local_controller:
     c_max: 1.5
     dynamic_inflation: 0.1   # margin around dynamic points, m
     inflation_rate: 0.05     # + this per second of prediction (tracked velocities)
+    dynamic_ttc: 1.5         # no candidate may reach a dynamic obstacle's margin within 1.5 s
+    dynamic_brake: true      # speed cap: stop short of dynamic obstacles in the corridor ahead
 weights:
   name: aco_gap
   params: {k_th: 3, sigma: 0.3, a: 0.6, b: 0.4, rho_g: 0.2, tau0_g: 0.5, eps: 0.1,
@@ -26,6 +28,7 @@ weights:
            hard_gap_filter: false, sensing_range: 3.0}
 navigation:
   lookahead: 1.5
+  replan_iterations: 200  # first plan: the full 800; new tasks / replans: 200 (stagnation ~84)
   replan_block_time: 3.0
   prune_margin: null    # 0.45 follows the line-of-sight-pruned path: faster on A*, unstable on ACO paths
   corner_margin: 1.0    # corner speed applies 1 m before the vertex

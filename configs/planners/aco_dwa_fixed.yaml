@@ -8,10 +8,12 @@ local_controller:
   name: dwa
   params: {n_v: 9, n_w: 21, horizon: 2.0, rollout_dt: 0.1,
            weights: {heading: 0.45, clearance: 0.30, velocity: 0.25}, normalisation: minmax,
-           dynamic_inflation: 0.1, inflation_rate: 0.05}
+           dynamic_inflation: 0.1, inflation_rate: 0.05,
+           dynamic_ttc: 1.5, dynamic_brake: true}  # no approach to dynamic obstacles, see docs
 weights: null
 navigation:
   lookahead: 1.5
+  replan_iterations: 200  # first plan: the full 800; new tasks / replans: 200 (stagnation ~84)
   replan_block_time: 3.0
   prune_margin: null    # 0.45 follows the line-of-sight-pruned path: faster on A*, unstable on ACO paths
   corner_margin: 1.0    # corner speed applies 1 m before the vertex
