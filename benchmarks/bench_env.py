@@ -31,7 +31,9 @@ SHARED_BENCH = Path(__file__).resolve().parents[2] / "shared" / "bench" / "bench
 
 
 def time_ours(n: int, reps: int, target_s: float, workers: int = 0) -> dict[str, float]:
-    env = acodwa_env.parallel_env(n_robots=n, max_cycles=1_000_000, obstacles={"n_workers": workers})
+    env = acodwa_env.parallel_env(
+        n_robots=n, max_cycles=1_000_000, obstacles={"n_workers": workers}
+    )
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     agents = list(env.agents)

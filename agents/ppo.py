@@ -1,0 +1,290 @@
+"""Trained PPO checkpoints as :class:`acodwa_env.policy.Policy` objects.
+
+``PPOPolicy(checkpoint=path)`` acts with a parameter-shared SB3 PPO actor on ONE agent's dict
+observation: it flattens the observation exactly as the env's ``observation="flat"`` mode does
+(the env's own :class:`~acodwa_env.env.observations.ObservationBuilder`, rebuilt from the
+:class:`~acodwa_env.policy.EpisodeContext`) and returns the deterministic action. In an
+evaluation experiment it is ``"ppo:<checkpoint>"``.
+
+``PPODWAPolicy(checkpoint=path)`` is the learned counterpart of the paper's pheromone-adapted
+DWA weights: an ACO + DWA navigation policy whose (l, m, n) the actor sets every step
+(``agents.weights_env``). In an experiment: ``{spec: "agents.ppo:PPODWAPolicy", params:
+{checkpoint: <path>}}``.
+
+Security: an SB3 checkpoint is a zip holding pickled Python objects; loading it can run code.
+Treat checkpoints like code and load only files you trust, from paths you give.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+import acodwa_env
+from acodwa_env.config import EnvConfig
+from acodwa_env.env.observations import ObservationBuilder
+from acodwa_env.errors import CheckpointError
+from acodwa_env.policy import EpisodeContext
+
+#: Version of the flat observation layout (see acodwa_env.env.observations). Checked on load.
+FLAT_LAYOUT = "lidar/range,goal/diag,v/v_max,w/w_max,cos,sin,x,y"
+METADATA_KEY = "acodwa"
+
+
+def observation_metadata(config: EnvConfig, extra_features: int = 0) -> dict[str, Any]:
+    """What a checkpoint's observation depends on (stored in the zip, checked on load).
+
+    Args:
+        config: the env configuration the model is trained on.
+        extra_features: features appended after the flat observation (``ppo_dwa``).
+
+    Returns:
+        A JSON-serialisable dict.
+    """
+    r = config.robot
+    return {
+        "env_version": acodwa_env.__version__,
+        "flat_layout": FLAT_LAYOUT,
+        "obs_dim": config.lidar.n_rays + 8 + extra_features,
+        "n_rays": config.lidar.n_rays,
+        "lidar_range": config.lidar.range,
+        "lidar_fov": config.lidar.fov,
+        "v_min": r.v_min,
+        "v_max": r.v_max,
+        "w_max": r.w_max,
+        "layout": config.layout,
+    }
+
+
+class ObservationFlattener:
+    """Turns one dict observation into the env's flat observation (same builder, same formula).
+
+    Args:
+        context: the episode context (robot, lidar and floor plan define the normalisation).
+    """
+
+    def __init__(self, context: EpisodeContext) -> None:
+        cfg = EnvConfig(robot=context.robot, lidar=context.lidar, observation="flat")
+        self.builder = ObservationBuilder(cfg, context.layout.grid)
+        self.dim = self.builder.flat_dim
+        self._index = np.zeros(1, dtype=np.int64)
+
+    def __call__(self, observation: Mapping[str, NDArray[np.float32]] | NDArray[np.float32]):
+        """The flat observation (float32, shape (n_rays + 8,)); flat input passes through."""
+        if not isinstance(observation, Mapping):
+            flat = np.asarray(observation, dtype=np.float32)
+            if flat.shape != (self.dim,):
+                raise ValueError(f"flat observation has shape {flat.shape}, expected ({self.dim},)")
+            return flat
+        pose = np.asarray(observation["pose"], dtype=np.float64)
+        g = np.asarray(observation["goal"], dtype=np.float64)
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        # the builder takes the world goal; the observation holds it in the robot frame
+        goal = pose[:2] + np.array([c * g[0] - s * g[1], s * g[0] + c * g[1]])
+        lidar = np.asarray(observation["lidar"], dtype=np.float64)
+        vel = np.asarray(observation["velocity"], dtype=np.float64)
+        out = self.builder.build(lidar[None], pose[None], vel[None], goal[None], self._index)
+        return np.asarray(out[0], dtype=np.float32)
+
+
+def load_model(checkpoint: str | Path, *, kind: str, device: str = "cpu") -> Any:
+    """Loads an SB3 PPO zip written by ``agents.train`` and checks its metadata.
+
+    Args:
+        checkpoint: path of the ``.zip``.
+        kind: ``"ppo"`` or ``"ppo_dwa"``: the agent the checkpoint must hold.
+        device: torch device.
+
+    Returns:
+        The ``stable_baselines3.PPO`` model (with ``model.acodwa`` metadata).
+
+    Raises:
+        CheckpointError: missing, unreadable, corrupted, not from ``agents.train``, of the other
+            agent kind, or written by another env version.
+    """
+    path = Path(checkpoint)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {str(path)!r} does not exist (give a .zip path)")
+    from stable_baselines3 import PPO
+
+    try:
+        model = PPO.load(str(path), device=device)
+    except Exception as exc:  # SB3 raises zipfile/pickle/torch/KeyError on damaged files
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} is corrupted or not an SB3 PPO zip "
+            f"({type(exc).__name__}: {exc})"
+        ) from None
+    meta = getattr(model, METADATA_KEY, None)
+    if not isinstance(meta, dict) or "obs_dim" not in meta:
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} has no acodwa metadata; use a zip written by agents.train"
+        )
+    if meta.get("kind", "ppo") != kind:
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} holds a {meta.get('kind')!r} agent, not {kind!r}; use "
+            f"{'PPODWAPolicy (ppo_dwa)' if meta.get('kind') == 'ppo_dwa' else 'PPOPolicy (ppo:)'}"
+        )
+    if meta.get("env_version") != acodwa_env.__version__ or meta.get("flat_layout") != FLAT_LAYOUT:
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} was trained on acodwa_env {meta.get('env_version')} "
+            f"(observation layout {meta.get('flat_layout')!r}); this is acodwa_env "
+            f"{acodwa_env.__version__} ({FLAT_LAYOUT!r}): retrain with agents.train"
+        )
+    shape = tuple(model.observation_space.shape or ())
+    if shape != (meta["obs_dim"],):
+        raise CheckpointError(
+            f"checkpoint {str(path)!r}: network input {shape} disagrees with its metadata "
+            f"obs_dim={meta['obs_dim']}"
+        )
+    return model
+
+
+def check_context(meta: Mapping[str, Any], context: EpisodeContext, source: str) -> None:
+    """Raises CheckpointError when the episode's sensors or drive differ from training.
+
+    Args:
+        meta: the checkpoint metadata.
+        context: the episode context.
+        source: checkpoint name for the message.
+    """
+    lid, rob = context.lidar, context.robot
+    now = {
+        "n_rays": lid.n_rays, "lidar_range": lid.range, "lidar_fov": lid.fov,
+        "v_min": rob.v_min, "v_max": rob.v_max, "w_max": rob.w_max,
+    }  # fmt: skip
+    config_key = {"n_rays": "lidar.n_rays", "lidar_range": "lidar.range", "lidar_fov": "lidar.fov"}
+    bad = [
+        f"{config_key.get(k, 'robot.' + k)}: checkpoint {meta[k]}, env {v}"
+        for k, v in now.items()
+        if k in meta and not math.isclose(float(meta[k]), float(v), rel_tol=1e-6)
+    ]
+    if bad:
+        raise CheckpointError(
+            f"checkpoint {source} does not match this env's observation space ("
+            + "; ".join(bad)
+            + "); evaluate it on the env it was trained on or retrain"
+        )
+    if meta.get("layout") not in (None, context.layout.name):
+        warnings.warn(
+            f"checkpoint {source} was trained on layout {meta.get('layout')!r}, evaluated on "
+            f"{context.layout.name!r}: pose and goal normalisation differ",
+            stacklevel=3,
+        )
+
+
+class PPOPolicy:
+    """A trained PPO actor for one robot (implements :class:`acodwa_env.policy.Policy`).
+
+    Args:
+        checkpoint: path of a zip written by ``agents.train`` (trusted: it holds pickles).
+        deterministic: act with the mean action (default) or sample.
+        device: torch device.
+        model: an in-memory SB3 model with ``acodwa`` metadata instead of a checkpoint
+            (used by the training-time evaluation).
+    """
+
+    kind = "ppo"
+
+    def __init__(
+        self,
+        checkpoint: str | Path | None = None,
+        *,
+        deterministic: bool = True,
+        device: str = "cpu",
+        model: Any = None,
+    ) -> None:
+        if model is None:
+            if checkpoint is None:
+                raise CheckpointError("PPOPolicy needs checkpoint=<path of a .zip>")
+            model = load_model(checkpoint, kind=self.kind, device=device)
+        self.model = model
+        self.meta: dict[str, Any] = dict(getattr(model, METADATA_KEY))
+        self.source = repr(str(checkpoint)) if checkpoint is not None else "<in-memory model>"
+        self.deterministic = deterministic
+        self.flatten: ObservationFlattener | None = None
+        self.context: EpisodeContext | None = None
+
+    def reset(self, context: EpisodeContext, *, seed: int | None = None) -> None:
+        """Checks the episode's observation space against the checkpoint and clears state.
+
+        Raises:
+            CheckpointError: if the lidar or drive specs differ from the training env.
+        """
+        check_context(self.meta, context, self.source)
+        self.context = context
+        self.flatten = ObservationFlattener(context)
+
+    def _observation(self, observation: Any) -> NDArray[np.float32]:
+        if self.flatten is None:
+            raise RuntimeError("call reset(context, seed=...) before act()")
+        return self.flatten(observation)
+
+    def act(self, observation: Mapping[str, NDArray[np.float32]]) -> NDArray[np.float32]:
+        """The action in [-1, 1]² for one agent's dict (or flat) observation."""
+        action, _ = self.model.predict(
+            self._observation(observation), deterministic=self.deterministic
+        )
+        return np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)
+
+
+class PPODWAPolicy(PPOPolicy):
+    """ACO + DWA whose (l, m, n) weights a trained PPO actor picks every step (``ppo_dwa``).
+
+    Args:
+        checkpoint: path of a ``ppo_dwa`` zip written by ``agents.train``.
+        planner_overrides: dotted overrides on top of the planner config stored in the
+            checkpoint (e.g. ``{"global_planner.params.n_iterations": 800}``).
+        deterministic: mean action (default) or sample.
+        device: torch device.
+        model: an in-memory model instead of a checkpoint.
+    """
+
+    kind = "ppo_dwa"
+
+    def __init__(
+        self,
+        checkpoint: str | Path | None = None,
+        *,
+        planner_overrides: Mapping[str, Any] | None = None,
+        deterministic: bool = True,
+        device: str = "cpu",
+        model: Any = None,
+    ) -> None:
+        super().__init__(checkpoint, deterministic=deterministic, device=device, model=model)
+        from agents.weights_env import WeightedNavigation
+
+        dwa = self.meta.get("dwa", {})
+        over = dict(dwa.get("planner_overrides", {})) | dict(planner_overrides or {})
+        self.nav = WeightedNavigation(
+            dwa.get("planner", "aco_dwa_fixed"),
+            over,
+            float(dwa.get("temperature", 0.5)),
+            tuple(dwa.get("prior", (0.45, 0.30, 0.25))),
+        )
+
+    def reset(self, context: EpisodeContext, *, seed: int | None = None) -> None:
+        """Checks the context, then plans globally (ACO) and resets the DWA."""
+        super().reset(context, seed=seed)
+        self.nav.reset(context, seed=seed)
+
+    def act(self, observation: Mapping[str, NDArray[np.float32]]) -> NDArray[np.float32]:
+        """Picks the DWA weights with the actor, then returns the DWA's (v, w) action."""
+        if not isinstance(observation, Mapping):
+            raise TypeError("PPODWAPolicy needs the dict observation (the DWA reads the lidar)")
+        feats = self.nav.features(self._observation(observation), observation)
+        logits, _ = self.model.predict(feats, deterministic=self.deterministic)
+        return self.nav.act(observation, logits)
+
+    def stats(self) -> dict[str, Any]:
+        """The navigation policy's stats plus the mean learned weights."""
+        return self.nav.stats()
+
+    def overlay(self) -> dict[str, list[Any]]:
+        """The navigation policy's overlay (path and chosen DWA arc)."""
+        return self.nav.policy.overlay()
