@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import importlib
+import multiprocessing as mp
 import re
 import sys
 import time
@@ -222,7 +223,9 @@ def _local(tasks: Sequence[EpisodeTask], workers: int) -> Iterator[EpisodeResult
         for t in tasks:
             yield run_episode(t)
         return
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    # "spawn", not fork: a forked child of a parent that has started torch's (OpenMP) thread pool
+    # -- the parent builds every policy once to validate it, PPO ones included -- can deadlock.
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
         todo = iter(tasks)
         pending = {pool.submit(run_episode, t) for t in _take(todo, 2 * workers)}
         try:

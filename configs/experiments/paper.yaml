@@ -22,7 +22,16 @@ scenarios:
   handling16:
     env: configs/env/paper_multi.yaml
     overrides: {n_robots: 16, tasks.mode: handling, obstacles.n_workers: 4, max_cycles: 400}
-policies: [aco_dwa, aco_dwa_fixed, aco, ga, dwa, astar_dwa, random]
+policies:
+  - aco_dwa
+  - aco_dwa_fixed
+  - aco
+  - ga
+  - dwa
+  - astar_dwa
+  - random
+  # the learned counterpart of the pheromone-adapted weights (docs/rl.md)
+  - {spec: "agents.ppo:PPODWAPolicy", label: ppo_dwa, params: {checkpoint: agents/checkpoints/ppo_dwa.zip}}
 seeds: {count: 20, base: 0}
 baseline: aco_dwa
 output: results/paper
