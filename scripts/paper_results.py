@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -81,7 +82,10 @@ def build(folder: Path) -> str:
     rows = read_csv_rows(folder / "results.csv")
     means = episode_table(list(rows))
     meta = json.loads((folder / "metadata.json").read_text())
-    scenarios = sorted({s for s, _ in means}, key=lambda s: (s != "single", s))
+    scenarios = sorted(
+        {s for s, _ in means},
+        key=lambda s: (s != "single", int(re.sub(r"\D", "", s) or 0), s),
+    )
     policies = [p for p in POLICIES if any(p == q for _, q in means)]
     policies += sorted({q for _, q in means} - set(policies))
     n_seeds = {k: len(v.get("success", {})) for k, v in means.items()}
