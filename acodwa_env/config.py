@@ -150,9 +150,7 @@ class EnvConfig(_Frozen):
     """Complete configuration of a :class:`acodwa_env.env.WarehouseEnv`."""
 
     layout: str = Field("paper_30x30", description="packaged layout name or map file path")
-    cell_size: float = Field(
-        1.0, ge=0.05, le=10, description="cell size of ASCII/MovingAI maps, m"
-    )
+    cell_size: float = Field(1.0, ge=0.05, le=10, description="cell size of ASCII/MovingAI maps, m")
     n_robots: int = Field(4, ge=1, le=512, description="number of robots (agents)")
     max_cycles: int = Field(600, ge=1, le=1_000_000, description="control steps per episode")
     robot: RobotConfig = Field(default_factory=RobotConfig)
@@ -249,6 +247,33 @@ def deep_merge(base: Mapping[str, Any], extra: Mapping[str, Any]) -> dict[str, A
     return out
 
 
+def read_yaml_mapping(path: str | Path, what: str = "config file") -> dict[str, Any]:
+    """Reads a YAML file that must hold a mapping (an empty file is an empty mapping).
+
+    Args:
+        path: the file.
+        what: how error messages name the file ("experiment file", ...).
+
+    Returns:
+        The mapping.
+
+    Raises:
+        ConfigError: if the file is missing, unreadable, not UTF-8, not YAML, or not a mapping.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{what} {path} does not exist")
+    try:
+        loaded = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (yaml.YAMLError, UnicodeDecodeError, OSError) as exc:
+        raise ConfigError(f"{what} {path} cannot be read as YAML: {exc}") from None
+    if loaded is None:
+        return {}
+    if not isinstance(loaded, dict):
+        raise ConfigError(f"{what} {path} must hold a mapping, got {type(loaded).__name__}")
+    return loaded
+
+
 def load_config(
     source: str | Path | Mapping[str, Any] | EnvConfig | None = None,
     overrides: Iterable[str] | Mapping[str, Any] | None = None,
@@ -276,19 +301,7 @@ def load_config(
     else:
         path = Path(source)
         where = f" in {path}"
-        if not path.exists():
-            raise ConfigError(f"config file {path} does not exist")
-        try:
-            loaded = yaml.safe_load(path.read_text(encoding="utf-8"))
-        except (yaml.YAMLError, UnicodeDecodeError, OSError) as exc:
-            raise ConfigError(f"config file {path} cannot be read as YAML: {exc}") from exc
-        if loaded is None:
-            loaded = {}
-        if not isinstance(loaded, dict):
-            raise ConfigError(
-                f"config file {path} must hold a mapping, got {type(loaded).__name__}"
-            )
-        data = loaded
+        data = read_yaml_mapping(path, "config file")
     if overrides:
         data = deep_merge(data, parse_overrides(overrides))
     try:

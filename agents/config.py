@@ -22,10 +22,9 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from acodwa_env.config import deep_merge, parse_overrides
+from acodwa_env.config import deep_merge, parse_overrides, read_yaml_mapping
 from acodwa_env.errors import ConfigError
 
 
@@ -182,14 +181,7 @@ def load_train_config(
     else:
         path = Path(source)
         where = f" in {path}"
-        if not path.is_file():
-            raise ConfigError(f"training config {path} does not exist")
-        try:
-            data = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"training config {path} is not valid YAML: {exc}") from exc
-        if not isinstance(data, dict):
-            raise ConfigError(f"training config {path} must hold a mapping")
+        data = read_yaml_mapping(path, "training config")
     if overrides:
         data = deep_merge(data, parse_overrides(overrides))
     try:

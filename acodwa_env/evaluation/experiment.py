@@ -28,10 +28,9 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from acodwa_env.config import EnvConfig, load_config
+from acodwa_env.config import EnvConfig, load_config, read_yaml_mapping
 from acodwa_env.errors import AcodwaError, CheckpointError, ConfigError
 
 
@@ -170,14 +169,7 @@ def load_experiment(
     else:
         path = Path(source)
         where = f" {path}"
-        if not path.is_file():
-            raise ConfigError(f"experiment file {path} does not exist")
-        try:
-            data = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"experiment file {path} is not valid YAML: {exc}") from exc
-        if not isinstance(data, dict):
-            raise ConfigError(f"experiment file {path} must hold a mapping")
+        data = read_yaml_mapping(path, "experiment file")
     data.update({k: v for k, v in (overrides or {}).items() if v is not None})
     try:
         return ExperimentConfig.model_validate(data), path
