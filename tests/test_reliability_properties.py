@@ -260,9 +260,13 @@ def _bound_values(kind: type, meta: list[Any]) -> list[float]:
 
 
 def _expect_valid(value: Any, kind: type, meta: list[Any], key: str) -> bool | None:
-    """Whether the bounds accept ``value``; None where either outcome is fine."""
-    if isinstance(value, float) and math.isnan(value):
-        return not meta and not key.startswith("rewards.")  # NaN weights: see skipped tests
+    """Whether the bounds accept ``value``; None where either outcome is fine.
+
+    NaN and inf are never valid config values (a NaN reward weight poisons every reward; an
+    infinite force or speed is no robot), whatever the bounds.
+    """
+    if isinstance(value, float) and not math.isfinite(value):
+        return False
     if kind is int and (not math.isfinite(value) or value != int(value)):
         return False
     if kind is int and isinstance(value, float) and abs(value) >= 2**53 and _in_bounds(value, meta):
@@ -290,8 +294,6 @@ def _field_and_value(draw: st.DrawFn) -> tuple[str, type, list[Any], Any]:
             st.integers(-(10**7), 10**7),
         )
     )
-    if key.startswith("rewards.") and isinstance(value, float):
-        assume(math.isfinite(value))  # non-finite weights are accepted today: skipped test below
     return key, kind, meta, value
 
 
@@ -519,7 +521,7 @@ def test_damaged_movingai_maps(text: str, tmp_path_factory: Any) -> None:
     event("layout")
     header = dict(ln.split() for ln in text.split("\n")[:3] if len(ln.split()) == 2)
     h, w = int(header["height"]), int(header["width"])
-    assume(h >= 0)  # a negative height is accepted today: see the skipped regression test
+    assume(h >= 0)  # negative heights: test_regression_negative_movingai_height
     assert layout.grid.occupied.shape == (h, w)
     _try_env(str(path))
 
