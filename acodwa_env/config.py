@@ -182,17 +182,26 @@ class EnvConfig(_Frozen):
         return self
 
 
-def _format_validation_error(exc: ValidationError, where: str) -> str:
-    lines = [f"invalid configuration{where}:"]
+def format_validation_error(
+    exc: ValidationError, where: str = "", what: str = "configuration"
+) -> str:
+    """One line per offending key: its dotted path, what is wrong, and the value given.
+
+    Args:
+        exc: pydantic's error.
+        where: where the data came from (`` in configs/env/x.yaml``), appended to the title.
+        what: what was being validated ("configuration", "experiment", ...).
+
+    Returns:
+        The message of the ConfigError raised for it.
+    """
+    lines = [f"invalid {what}{where}:"]
     for err in exc.errors():
         loc = ".".join(str(p) for p in err["loc"]) or "<root>"
-        msg = err["msg"]
         if err["type"] == "extra_forbidden":
             msg = "unknown key (check the spelling; see the config class for allowed keys)"
-        elif err["type"] == "literal_error":
-            msg = f"{msg}; got {err.get('input')!r}"
         else:
-            msg = f"{msg}; got {err.get('input')!r}"
+            msg = f"{err['msg']}; got {err.get('input')!r}"
         lines.append(f"  {loc}: {msg}")
     return "\n".join(lines)
 
@@ -307,4 +316,4 @@ def load_config(
     try:
         return EnvConfig.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(_format_validation_error(exc, where)) from None
+        raise ConfigError(format_validation_error(exc, where)) from None

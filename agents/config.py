@@ -24,7 +24,12 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from acodwa_env.config import deep_merge, parse_overrides, read_yaml_mapping
+from acodwa_env.config import (
+    deep_merge,
+    format_validation_error,
+    parse_overrides,
+    read_yaml_mapping,
+)
 from acodwa_env.errors import ConfigError
 
 
@@ -143,18 +148,6 @@ class TrainConfig(_Strict):
         return Path(self.output) if self.output else Path("runs") / "train" / self.name
 
 
-def _format(exc: ValidationError, where: str) -> str:
-    lines = [f"invalid training configuration{where}:"]
-    for err in exc.errors():
-        loc = ".".join(str(p) for p in err["loc"]) or "<root>"
-        if err["type"] == "extra_forbidden":
-            msg = "unknown key (see agents/config.py for the allowed keys)"
-        else:
-            msg = f"{err['msg']}; got {err.get('input')!r}"
-        lines.append(f"  {loc}: {msg}")
-    return "\n".join(lines)
-
-
 def load_train_config(
     source: str | Path | Mapping[str, Any] | TrainConfig | None = None,
     overrides: Iterable[str] | Mapping[str, Any] | None = None,
@@ -187,4 +180,4 @@ def load_train_config(
     try:
         return TrainConfig.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(_format(exc, where)) from None
+        raise ConfigError(format_validation_error(exc, where, "training configuration")) from None

@@ -30,7 +30,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from acodwa_env.config import EnvConfig, load_config, read_yaml_mapping
+from acodwa_env.config import EnvConfig, format_validation_error, load_config, read_yaml_mapping
 from acodwa_env.errors import AcodwaError, CheckpointError, ConfigError
 
 
@@ -138,15 +138,6 @@ class ExperimentConfig(_Frozen):
         return seeds
 
 
-def _format(exc: ValidationError, where: str) -> str:
-    lines = [f"invalid experiment{where}:"]
-    for err in exc.errors():
-        loc = ".".join(str(p) for p in err["loc"]) or "<root>"
-        msg = "unknown key" if err["type"] == "extra_forbidden" else err["msg"]
-        lines.append(f"  {loc}: {msg}; got {err.get('input')!r}")
-    return "\n".join(lines)
-
-
 def load_experiment(
     source: str | Path | Mapping[str, Any], overrides: Mapping[str, Any] | None = None
 ) -> tuple[ExperimentConfig, Path | None]:
@@ -174,7 +165,7 @@ def load_experiment(
     try:
         return ExperimentConfig.model_validate(data), path
     except ValidationError as exc:
-        raise ConfigError(_format(exc, where)) from None
+        raise ConfigError(format_validation_error(exc, where, "experiment")) from None
 
 
 def resolve_env_path(env: str, experiment_file: Path | None) -> Path:
