@@ -3,8 +3,8 @@
 # policy; 20 seeds (ALGORITHMS §4.7 asks for >= 20 to report medians and IQRs).
 #   python -m baselines.evaluate configs/experiments/paper.yaml
 #   python scripts/paper_results.py results/paper --out docs/results.md
-# Sized to finish in about 15 minutes on 2 cores with 2 workers: the handling scenarios run 40
-# simulated seconds (every robot completes one to three tasks). Interrupt at will and continue with
+# Sized to finish within 15 minutes on 2 cores with 2 workers: the handling scenarios run 30
+# simulated seconds (every robot completes up to two tasks). Interrupt at will and continue with
 # --resume; add seeds with --seeds.
 name: paper
 scenarios:
@@ -15,13 +15,13 @@ scenarios:
       max_cycles: 1100        # T_max = 3 L*/u_max + 30 s ~ 110 s (ALGORITHMS §4.4)
   handling4:
     env: configs/env/paper_multi.yaml
-    overrides: {n_robots: 4, tasks.mode: handling, obstacles.n_workers: 4, max_cycles: 400}
+    overrides: {n_robots: 4, tasks.mode: handling, obstacles.n_workers: 4, max_cycles: 300}
   handling8:
     env: configs/env/paper_multi.yaml
-    overrides: {n_robots: 8, tasks.mode: handling, obstacles.n_workers: 4, max_cycles: 400}
+    overrides: {n_robots: 8, tasks.mode: handling, obstacles.n_workers: 4, max_cycles: 300}
   handling16:
     env: configs/env/paper_multi.yaml
-    overrides: {n_robots: 16, tasks.mode: handling, obstacles.n_workers: 4, max_cycles: 400}
+    overrides: {n_robots: 16, tasks.mode: handling, obstacles.n_workers: 4, max_cycles: 300}
 policies:
   - aco_dwa
   - aco_dwa_fixed
