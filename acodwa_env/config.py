@@ -9,13 +9,15 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from acodwa_env.errors import ConfigError
 from acodwa_env.kinematics import DriveLimits
+
+_M = TypeVar("_M", bound=BaseModel)
 
 
 class _Frozen(BaseModel):
@@ -300,20 +302,46 @@ def load_config(
         ConfigError: on a missing file, invalid YAML, an unknown key or an invalid value; the
             message names each offending key.
     """
+    return load_model(EnvConfig, source, overrides, what="configuration", file="config file")
+
+
+def load_model(
+    model: type[_M],
+    source: str | Path | Mapping[str, Any] | BaseModel | None,
+    overrides: Iterable[str] | Mapping[str, Any] | None = None,
+    *,
+    what: str = "configuration",
+    file: str = "config file",
+) -> _M:
+    """Validates a pydantic model from a YAML path, a mapping or a model, plus dotted overrides.
+
+    Args:
+        model: the model class (``EnvConfig``, the training config, ...).
+        source: a YAML path, a dict, an existing model, or None for the defaults.
+        overrides: dotted overrides applied on top.
+        what: how the error title names the data ("training configuration").
+        file: how a file error names the file ("training config").
+
+    Returns:
+        The validated (frozen) model.
+
+    Raises:
+        ConfigError: naming each offending key, or the unreadable file.
+    """
     where = ""
     if source is None:
         data: dict[str, Any] = {}
-    elif isinstance(source, EnvConfig):
+    elif isinstance(source, BaseModel):
         data = source.model_dump()
     elif isinstance(source, Mapping):
         data = dict(source)
     else:
         path = Path(source)
         where = f" in {path}"
-        data = read_yaml_mapping(path, "config file")
+        data = read_yaml_mapping(path, file)
     if overrides:
         data = deep_merge(data, parse_overrides(overrides))
     try:
-        return EnvConfig.model_validate(data)
+        return model.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(format_validation_error(exc, where)) from None
+        raise ConfigError(format_validation_error(exc, where, what)) from None

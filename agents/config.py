@@ -22,15 +22,9 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from acodwa_env.config import (
-    deep_merge,
-    format_validation_error,
-    parse_overrides,
-    read_yaml_mapping,
-)
-from acodwa_env.errors import ConfigError
+from acodwa_env.config import load_model
 
 
 class _Strict(BaseModel):
@@ -164,20 +158,6 @@ def load_train_config(
     Raises:
         ConfigError: for a missing file, invalid YAML, an unknown key or an invalid value.
     """
-    where = ""
-    if source is None:
-        data: dict[str, Any] = {}
-    elif isinstance(source, TrainConfig):
-        data = source.model_dump()
-    elif isinstance(source, Mapping):
-        data = dict(source)
-    else:
-        path = Path(source)
-        where = f" in {path}"
-        data = read_yaml_mapping(path, "training config")
-    if overrides:
-        data = deep_merge(data, parse_overrides(overrides))
-    try:
-        return TrainConfig.model_validate(data)
-    except ValidationError as exc:
-        raise ConfigError(format_validation_error(exc, where, "training configuration")) from None
+    return load_model(
+        TrainConfig, source, overrides, what="training configuration", file="training config"
+    )
