@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import time
+import zlib
 from collections.abc import Mapping, Sequence
 from typing import Any, Protocol
 
@@ -119,6 +120,16 @@ def _budget_key(planner: GlobalPlanner | None) -> str | None:
             if key in params:
                 return key
     return None
+
+
+def _local_seed(seed: int | None, agent: str) -> list[int] | None:
+    """Seed of the local controller's generator: the episode seed mixed with the agent name.
+
+    Robots given the same seed must still draw differently (who yields in a standoff).
+    """
+    if seed is None:
+        return None
+    return [int(seed), zlib.crc32(agent.encode()), 0xD3A]
 
 
 def _nearest_free(grid: OccupancyGrid, cell: Cell) -> Cell:
@@ -259,6 +270,8 @@ class NavigationPolicy:
                 self.grid, self.gap_kappa, self.gap_radius
             )
         self.local.reset(context)
+        if hasattr(self.local, "rng"):  # the DWA's stall escape draws who yields
+            self.local.rng = np.random.default_rng(_local_seed(seed, context.agent))
         self.source.reset()
         self.goal = np.asarray(context.goal, dtype=np.float64)
         self.plans: list[dict[str, Any]] = []

@@ -220,7 +220,8 @@ def test_empty_admissible_set_brakes_then_rotates():
     assert d.v == pytest.approx(1.9)
     for _ in range(25):  # standing still in front of the wall with the target behind it
         d = dwa.compute(pose, (0.0, 0.0), (15.0, 5.0), scan)
-    assert d.recovery == "rotate" and d.v == 0.0 and abs(d.w) > 0
+    # facing the target, blocked by the floor plan alone: it yields by turning away from the wall
+    assert d.recovery == "yield" and d.v == 0.0 and abs(d.w) > 0
 
 
 def test_normalisation_modes():
@@ -368,17 +369,113 @@ def test_dynamic_ttc_stops_creeping_into_a_robot_in_contact():
 def test_rotation_in_place_avoids_sweeping_into_a_dynamic_obstacle():
     ctx = open_context()
     pose = (5.0, 5.0, 0.0)
-    d = DynamicWindowController(dynamic_ttc=1.5)
+    d = DynamicWindowController(dynamic_ttc=1.5, yield_probability=0.0)
     d.reset(ctx)
     # the target is on the left; a robot beside the front-left corner: turn right instead
     scan = scan_for(ctx, pose, circles=[(5.2, 5.6, 0.2)])
     r = d.evaluate(pose, np.zeros(1), np.zeros(1), scan)
-    dec = d._rotate(pose, 0.0, (5.0, 9.0), r, d.weights, 0, scan)
+    dec = d._escape(pose, 0.0, (5.0, 9.0), r, d.weights, 0, scan, None)
     assert dec.recovery == "rotate" and dec.w < 0
-    # a robot beside each front corner: wait
+    # a robot beside each front corner: a standing robot (yield_probability 0) waits
+    d.reset(ctx)
     scan = scan_for(ctx, pose, circles=[(5.2, 5.6, 0.2), (5.2, 4.4, 0.2)])
-    dec = d._rotate(pose, 0.0, (5.0, 9.0), r, d.weights, 0, scan)
+    dec = d._escape(pose, 0.0, (5.0, 9.0), r, d.weights, 0, scan, None)
     assert dec.recovery == "wait" and dec.v == 0.0 and dec.w == 0.0
+
+
+def _spin_until(d, ctx, pose, target, steps, scan_circles=None):
+    """Closed loop of decisions from rest, integrating (v, ω) exactly: [(pose, decision)]."""
+    x, y, th = pose
+    v = w = 0.0
+    out = []
+    for _ in range(steps):
+        dec = d.compute((x, y, th), (v, w), target, scan_for(ctx, (x, y, th), scan_circles))
+        v, w = dec.v, dec.w
+        x, y, th = (float(a) for a in unicycle_step(x, y, th, v, w, 0.1))
+        out.append(((x, y, th), dec))
+    return out
+
+
+def test_stall_turn_beside_a_shelf_corner_turns_the_free_way_until_it_faces_the_target():
+    """Target on the left, a shelf corner just above the front-left corner: the left turn would
+    sweep into it, so the robot turns right (the long way round) and keeps turning until it
+    faces the target; one step of turning would be undone by the heading term."""
+    res = 0.1
+    occ = np.zeros((100, 200), dtype=bool)
+    occ[54:65, 52:60] = True  # x in [5.2, 6.0], y in [5.4, 6.5]
+    grid = OccupancyGrid(occ, res)
+    layout = Layout("corner", grid, np.zeros((0, 2), dtype=np.int64))
+    ctx = EpisodeContext(
+        "robot_0", layout, (5.0, 5.0, 0.0), (5.0, 9.0), RobotConfig(), LidarConfig(n_rays=64),
+        ANGLES, 0.1, 0.3,
+    )  # fmt: skip
+    d = DynamicWindowController(field_resolution=0.05)
+    d.reset(ctx)
+    pose = (5.0, 5.0, 0.0)
+    scan = scan_for(ctx, pose)
+    r = d.evaluate(pose, np.zeros(1), np.zeros(1), scan)
+    assert d._turn_clear(pose, np.array([0.3, -0.3]), scan).tolist() == [False, True]
+    dec = d._escape(pose, 0.0, (5.0, 9.0), r, d.weights, 0, scan, None)
+    assert dec.recovery == "rotate" and dec.w < 0  # the free way
+    # in open space the escape turn is committed: one direction until it faces the target
+    ctx = open_context()
+    d = DynamicWindowController()
+    d.reset(ctx)
+    x, y, th, w_c = 5.0, 5.0, 0.0, 0.0
+    target = (5.0 - 4.0 * math.cos(0.6), 5.0 + 4.0 * math.sin(0.6))  # 2.54 rad to the left
+    turns = []
+    for _ in range(80):
+        scan = scan_for(ctx, (x, y, th))
+        dec = d._escape((x, y, th), w_c, target, r, d.weights, 0, scan, None)
+        if dec is None:
+            break
+        turns.append(dec.w)
+        x, y, th = (float(a) for a in unicycle_step(x, y, th, 0.0, dec.w, 0.1))
+        w_c = dec.w
+    assert dec is None, "the escape turn never ended"
+    assert len(turns) > 5 and all(w > 0 for w in turns)
+    bearing = math.atan2(target[1] - y, target[0] - x) - th
+    assert abs(math.remainder(bearing, 2 * math.pi)) < d.turn_done + 0.3
+
+
+def test_dynamic_ttc_lets_a_robot_move_away_from_one_right_behind_it():
+    """Standing still already 'reaches' a robot touching the rear (its margin grows with the
+    prediction time): driving away must stay allowed, not brake forever."""
+    ctx = open_context()
+    pose = (5.0, 5.0, 0.0)
+    d = DynamicWindowController(dynamic_ttc=1.5, dynamic_inflation=0.1, inflation_rate=0.05)
+    d.reset(ctx)
+    scan = scan_for(ctx, pose, circles=[(4.35, 5.0, 0.25)])  # its surface 0.05 m behind the rear
+    dec = d.compute(pose, (0.0, 0.0), (15.0, 5.0), scan)
+    assert dec.recovery is None and dec.v > 0.0 and dec.n_admissible > 0
+    # an oncoming robot: driving at it reaches it sooner than standing still, so it stays out
+    scan = _oncoming(ctx, pose, (6.0, 5.0), (-1.0, 0.0))
+    r = d.evaluate(pose, *d.sample(1.0, 0.0), scan)  # driving at 1 m/s: 0.9-1.1 m/s reachable
+    safe = d._dynamic_safe(pose, r, scan)
+    assert not safe[np.abs(r.w) < 1e-9].any()
+
+
+def test_boxed_in_robots_draw_who_yields_and_force_a_turn_after_repeated_standoffs():
+    ctx = open_context()
+    pose = (5.0, 5.0, 0.0)
+    boxed = [(5.2, 5.6, 0.2), (5.2, 4.4, 0.2), (5.75, 5.0, 0.2)]  # both corners and ahead
+    modes = set()
+    for seed in range(8):  # the draw differs between generators
+        d = DynamicWindowController(dynamic_ttc=1.5)
+        d.reset(ctx)
+        d.rng = np.random.default_rng(seed)
+        scan = scan_for(ctx, pose, circles=boxed)
+        r = d.evaluate(pose, np.zeros(1), np.zeros(1), scan)
+        d._escape(pose, 0.0, (5.0, 9.0), r, d.weights, 0, scan, None)
+        modes.add(d._mode)
+    assert modes == {"yield", "stand"}
+    d = DynamicWindowController(dynamic_ttc=1.5, yield_probability=0.0, force_after=2)
+    d.reset(ctx)
+    recov = [dec.recovery for _, dec in _spin_until(d, ctx, pose, (5.0, 9.0), 200, boxed)]
+    assert "wait" in recov and "force" in recov
+    assert recov.index("force") > recov.index("wait")  # only after standing did not help
+    with pytest.raises(ConfigError, match="yield_probability"):
+        DynamicWindowController(yield_probability=1.5)
 
 
 def test_dynamic_brake_caps_speed_before_an_obstacle_ahead():

@@ -68,6 +68,11 @@ class DynamicWindowController:
             drive's small deviations make a candidate that was just admissible inadmissible
             one step later, and braking then ends at a shelf corner.
         stall_time: seconds of stall (U empty or standing still) before rotating in place.
+        turn_done: a stall turn ends when the target is this close to the heading, rad.
+        turn_check: a stall turn must be clear over this many radians ahead, rad.
+        yield_probability: probability that a robot boxed in after a stall yields (drives away
+            to make room) rather than stands; drawn from ``rng`` (seeded by the policy).
+        force_after: escapes without progress before the robot forces a turn in place.
         inflation: footprint inflation, m.
         n_circles: circles covering the footprint.
         dynamic_inflation: extra margin around dynamic points, m.
@@ -114,6 +119,10 @@ class DynamicWindowController:
         prefer_collision_free: bool = True,
         reaction: bool = True,
         stall_time: float = 2.0,
+        turn_done: float = 0.35,
+        turn_check: float = 1.0,
+        yield_probability: float = 0.5,
+        force_after: int = 2,
         inflation: float = 0.05,
         n_circles: int = 3,
         dynamic_inflation: float = 0.05,
@@ -159,6 +168,16 @@ class DynamicWindowController:
         self.prefer_collision_free = prefer_collision_free
         self.reaction = reaction
         self.stall_time = stall_time
+        if turn_done <= 0 or turn_check <= 0:
+            raise ConfigError(
+                f"turn_done and turn_check must be > 0, got {turn_done}, {turn_check}"
+            )
+        self.turn_done, self.turn_check = float(turn_done), float(turn_check)
+        if not 0.0 <= yield_probability <= 1.0:
+            raise ConfigError(f"yield_probability must be in [0, 1], got {yield_probability}")
+        self.yield_probability = float(yield_probability)
+        self.force_after = int(force_after)
+        self.rng = np.random.default_rng(0)
         self.inflation, self.n_circles = inflation, n_circles
         self.dynamic_inflation = dynamic_inflation
         self.inflation_rate, self.predict_dynamic = inflation_rate, predict_dynamic
@@ -182,7 +201,9 @@ class DynamicWindowController:
         self.field: Any = None
         self.goal_tolerance = 0.3
         self._stall = 0.0
-        self._wait = self._spin = 0.0
+        self._mode = None
+        self._turn = self._esc_time = 0.0
+        self._esc_count, self._esc_origin = 0, (math.inf, math.inf)
         self.last: Decision | None = None
 
     def reset(self, context: EpisodeContext) -> None:
@@ -195,7 +216,9 @@ class DynamicWindowController:
         )
         self.field = static_distance_field(context.layout.grid, self.field_resolution)
         self._stall = 0.0
-        self._wait = self._spin = 0.0
+        self._mode: str | None = None  # stall escape: None, "turn", "yield", "stand", "force"
+        self._turn = self._esc_time = 0.0
+        self._esc_count, self._esc_origin = 0, (math.inf, math.inf)
         self.last = None
         if self.weight_adapter is not None:
             self.weight_adapter.reset(context)
@@ -225,6 +248,11 @@ class DynamicWindowController:
         self, pose: Sequence[float], v: NDArray[np.float64], w: NDArray[np.float64], scan: Scan
     ) -> Rollouts:
         """Rolls out candidates and computes their clearance, t_hit and d_free (eq 15)."""
+        vel = scan.dynamic_velocities if self.predict_dynamic else None
+        return self._evaluator()(pose, v, w, scan.dynamic_points, vel)
+
+    def _evaluator(self) -> RolloutEvaluator:
+        """The rollout evaluator of the current floor plan (built on first use)."""
         if self.field is None:
             raise RuntimeError("call reset(context) before using the controller")
         if self.evaluator is None or self.evaluator.field is not self.field:
@@ -232,8 +260,13 @@ class DynamicWindowController:
                 self.footprint, self.field, self.t, dynamic_inflation=self.dynamic_inflation,
                 inflation_rate=self.inflation_rate, backend=self.backend,
             )  # fmt: skip
-        vel = scan.dynamic_velocities if self.predict_dynamic else None
-        return self.evaluator(pose, v, w, scan.dynamic_points, vel)
+        return self.evaluator
+
+    def _static(
+        self, pose: Sequence[float], v: NDArray[np.float64], w: NDArray[np.float64]
+    ) -> Rollouts:
+        """Rollouts against the floor plan alone (no dynamic points)."""
+        return self._evaluator()(pose, v, w, np.zeros((0, 2)))
 
     def admissible(self, r: Rollouts) -> NDArray[np.bool_]:
         """U_a (eq 15 corrected, with one control period of reaction).
@@ -328,7 +361,7 @@ class DynamicWindowController:
         for s in scores.values():
             ok &= np.isfinite(s)
         if self.dynamic_ttc is not None and r.t_hit_dynamic is not None:
-            ok &= ~(r.t_hit_dynamic < self.dynamic_ttc)
+            ok &= self._dynamic_safe(pose, r, scan)
         if self.prefer_collision_free:
             free = ok & ~np.isfinite(r.t_hit)
             if free.any():
@@ -362,8 +395,10 @@ class DynamicWindowController:
         # stalled: not moving although not at rest by choice (pushing, or choosing to stand)
         stopped = abs(v_c) < 0.05 and abs(w_c) < 0.1 and (vb < 0.02 or abs(v_c) < 0.5 * vb)
         self._stall = self._stall + self.dt if stopped else 0.0
-        if self._stall > self.stall_time:
-            return self._rotate(pose, w_c, target, r, weights, n_ok, scan)
+        if self._stall > self.stall_time or self._mode is not None:
+            escape = self._escape(pose, w_c, target, r, weights, n_ok, scan, ok)
+            if escape is not None:
+                return escape
         traj = np.vstack([[r.start[0], r.start[1]], np.stack([r.x[best], r.y[best]], axis=1)])
         breakdown = {k: (float(scores[k][best]), float(norm[k][best])) for k in scores}
         self.last = Decision(vb, wb, traj, len(r), n_ok, weights, breakdown)
@@ -387,14 +422,16 @@ class DynamicWindowController:
         """
         self._stall += self.dt
         if self._stall > self.stall_time:
-            return self._rotate(pose, w_c, target, r, weights, 0, scan)
+            escape = self._escape(pose, w_c, target, r, weights, 0, scan, None)
+            if escape is not None:
+                return escape
         vb = max(self.limits.v_min, v_c - self.limits.a_brake * self.dt)
         wb = w_c * vb / v_c if v_c > 0.05 else 0.0
         wb = min(max(wb, w_c - self.limits.alpha * self.dt), w_c + self.limits.alpha * self.dt)
         self.last = Decision(vb, wb, self._arc(pose, vb, wb), len(r), 0, weights, {}, "brake")
         return self.last
 
-    def _rotate(
+    def _escape(
         self,
         pose: Sequence[float],
         w_c: float,
@@ -402,41 +439,151 @@ class DynamicWindowController:
         r: Rollouts,
         weights: dict[str, float],
         n_ok: int,
-        scan: Scan | None = None,
-    ) -> Decision:
-        """Rotation in place towards the target after a stall.
+        scan: Scan | None,
+        ok: NDArray[np.bool_] | None,
+    ) -> Decision | None:
+        """One step of the stall escape (None when it is over and the DWA decides again).
 
-        With ``dynamic_ttc`` the turn is rolled out first (both directions): a turn that sweeps
-        a corner into a dynamic obstacle within ``dynamic_ttc`` is not taken; when neither
-        direction is clear the robot waits (``recovery == "wait"``).
+        Entered after ``stall_time`` of stall. ``"turn"``: rotate in place towards the target,
+        the turn rolled out first over the next ``turn_check`` radians in both directions (a
+        turn whose footprint sweeps into the floor plan, or into a dynamic obstacle within
+        ``dynamic_ttc``, is not taken, and the other direction is tried); the robot keeps
+        turning the chosen way until it faces the target within ``turn_done`` (a single step of
+        turning would be undone by the heading term at the next decision). When neither turn
+        is clear with the floor plan alone around, the robot yields (below); with a dynamic
+        point within 2 m a standoff with another robot or a person is likely: it draws (from
+        ``rng``) whether it yields (``"yield"``, probability ``yield_probability``: it drives
+        the admissible candidate that ends with the most room ahead, away from the obstacles)
+        or stands (``"stand"``: it waits). Two robots nose to nose cannot back out (v_min = 0):
+        the draw breaks the symmetry that leaves both waiting or both turning. Each phase lasts
+        at most ``2·stall_time``. After ``force_after`` escapes within 0.5 m of where the first
+        began, the robot turns in place the way that touches later (``"force"``), accepting a
+        contact at turning speed rather than a standoff that never ends.
         """
-        bearing = math.atan2(target[1] - pose[1], target[0] - pose[0]) - pose[2]
-        sign = 1.0 if math.remainder(bearing, 2 * math.pi) >= 0 else -1.0
-        wb = sign * min(self.limits.w_max, abs(w_c) + self.limits.alpha * self.dt)
-        if self.dynamic_ttc is not None and scan is not None and len(scan.dynamic_points):
-            spin = self.evaluate(pose, np.zeros(2), np.array([wb, -wb]), scan)
-            clear = ~(spin.t_hit_dynamic < self.dynamic_ttc)
-            if not clear[0]:
-                if not clear[1]:
-                    self._wait += self.dt
-                    if self._wait <= self.stall_time:
-                        self.last = Decision(0.0, 0.0, self._arc(pose, 0.0, 0.0), len(r), n_ok,
-                                             weights, {}, "wait")  # fmt: skip
-                        return self.last
-                    # boxed in (two robots nose to nose cannot back up, v_min = 0): after
-                    # waiting, turn the way that touches later, and keep turning that way
-                    # until a turn is clear, so that the standoff ends
-                    if self._spin == 0.0:
-                        later = spin.t_hit_dynamic[1] > spin.t_hit_dynamic[0]
-                        self._spin = -sign if later else sign
-                    wb = self._spin * abs(wb)
-                    self.last = Decision(0.0, wb, self._arc(pose, 0.0, wb), len(r), n_ok,
-                                         weights, {}, "rotate")  # fmt: skip
-                    return self.last
-                wb = -wb
-        self._wait, self._spin = 0.0, 0.0
-        self.last = Decision(0.0, wb, self._arc(pose, 0.0, wb), len(r), n_ok, weights, {}, "rotate")
+        bearing = math.remainder(
+            math.atan2(target[1] - pose[1], target[0] - pose[0]) - pose[2], 2 * math.pi
+        )
+        if self._mode is None:
+            self._mode, self._turn, self._esc_time = "turn", 0.0, 0.0
+            if math.hypot(pose[0] - self._esc_origin[0], pose[1] - self._esc_origin[1]) > 0.5:
+                self._esc_count, self._esc_origin = 0, (float(pose[0]), float(pose[1]))
+            self._esc_count += 1
+        self._esc_time += self.dt
+        if self._esc_time > 2 * self.stall_time or (
+            self._mode == "turn" and self._turn != 0.0 and abs(bearing) < self.turn_done
+        ):
+            self._mode, self._stall = None, 0.0
+            return None
+        if self._mode == "turn" and self._turn == 0.0 and abs(bearing) < self.turn_done:
+            self._mode = "blocked"  # already facing the target: something is in the way
+        if self._mode == "turn":
+            sign = self._turn if self._turn != 0.0 else (1.0 if bearing >= 0 else -1.0)
+            rate = min(self.limits.w_max, abs(w_c) + self.limits.alpha * self.dt)
+            clear = self._turn_clear(pose, np.array([sign * rate, -sign * rate]), scan)
+            if clear.any():
+                self._turn = sign if clear[0] else -sign
+                wb = self._turn * rate
+                self.last = Decision(0.0, wb, self._arc(pose, 0.0, wb), len(r), n_ok, weights,
+                                     {}, "rotate")  # fmt: skip
+                return self.last
+            self._mode = "blocked"
+        if self._mode == "blocked":
+            if self._esc_count > self.force_after:
+                self._mode, self._turn = "force", 0.0
+            elif not self._dynamic_near(pose, scan):  # the floor plan alone blocks: make room
+                self._mode = "yield"
+            else:
+                self._mode = "yield" if self.rng.random() < self.yield_probability else "stand"
+            self._esc_time = self.dt
+        if self._mode == "force":  # the last resort: turn the way that touches later
+            rate = min(self.limits.w_max, abs(w_c) + self.limits.alpha * self.dt)
+            if self._turn == 0.0:
+                spin = self.evaluate(pose, np.zeros(2), np.array([rate, -rate]), scan)
+                self._turn = 1.0 if spin.t_hit[0] >= spin.t_hit[1] else -1.0
+            wb = self._turn * rate
+            self.last = Decision(0.0, wb, self._arc(pose, 0.0, wb), len(r), n_ok, weights, {},
+                                 "force")  # fmt: skip
+            return self.last
+        free = self._yield_set(pose, r, scan) if self._mode == "yield" else None
+        if free is not None and free.any():
+            best = self._most_room(r, free, scan)
+            vb, wb = float(r.v[best]), float(r.w[best])
+            traj = np.vstack([[r.start[0], r.start[1]], np.stack([r.x[best], r.y[best]], axis=1)])
+            self.last = Decision(vb, wb, traj, len(r), n_ok, weights, {}, "yield")
+            return self.last
+        self.last = Decision(0.0, 0.0, self._arc(pose, 0.0, 0.0), len(r), n_ok, weights, {},
+                             "wait")  # fmt: skip
         return self.last
+
+    @staticmethod
+    def _dynamic_near(pose: Sequence[float], scan: Scan | None, radius: float = 2.0) -> bool:
+        """Whether a dynamic point lies within ``radius`` of the robot."""
+        if scan is None or not len(scan.dynamic_points):
+            return False
+        d = scan.dynamic_points - np.asarray(pose[:2], dtype=np.float64)
+        return bool((np.einsum("ij,ij->i", d, d) < radius * radius).any())
+
+    def _turn_clear(
+        self, pose: Sequence[float], spins: NDArray[np.float64], scan: Scan | None
+    ) -> NDArray[np.bool_]:
+        """Which turns in place (v = 0, ω = ``spins``) are clear over the next ``turn_check``."""
+        rate = max(float(np.abs(spins).max()), 1e-6)
+        horizon = min(float(self.t[-1]), self.turn_check / rate)
+        alone = self._static(pose, np.zeros(spins.size), spins)
+        clear = ~(alone.t_hit <= horizon)
+        if self.dynamic_ttc is not None and scan is not None and len(scan.dynamic_points):
+            spin = self.evaluate(pose, np.zeros(spins.size), spins, scan)
+            clear &= ~(spin.t_hit_dynamic < min(self.dynamic_ttc, horizon))
+        return clear
+
+    def _dynamic_safe(self, pose: Sequence[float], r: Rollouts, scan: Scan) -> NDArray[np.bool_]:
+        """The ``dynamic_ttc`` rule: no candidate reaches a dynamic obstacle's margin sooner.
+
+        When no candidate passes, standing still itself closes in (a robot right behind, a
+        person walking up, or the margin growing around an obstacle already within it); then
+        the candidates that touch later than standing still (or never) and whose dynamic clearance
+        never falls below its pass, so that the robot may move away instead of waiting to be
+        touched (driving at an oncoming robot stays excluded).
+        """
+        safe = ~(r.t_hit_dynamic < self.dynamic_ttc)
+        if safe.any() or r.min_dynamic_clearance is None or not len(scan.dynamic_points):
+            return safe
+        stand = self.evaluate(pose, np.zeros(1), np.zeros(1), scan)
+        t_stand = float(stand.t_hit_dynamic[0])  # type: ignore[index]
+        later = (r.t_hit_dynamic > t_stand) | ~np.isfinite(r.t_hit_dynamic)
+        return later & (r.min_dynamic_clearance >= float(stand.min_dynamic_clearance[0]) - 1e-3)
+
+    def _yield_set(
+        self, pose: Sequence[float], r: Rollouts, scan: Scan | None
+    ) -> NDArray[np.bool_]:
+        """Candidates a yielding robot may take.
+
+        Admissible against the floor plan (eq 15) and never closer to the dynamic obstacles than
+        standing still would be. The usual ``dynamic_ttc`` rule would forbid every motion of a
+        robot boxed in by others; moving away from them is what ends the standoff.
+        """
+        alone = self._static(pose, r.v, r.w)
+        ok = self.admissible(alone) & ~np.isfinite(alone.t_hit)
+        if r.min_dynamic_clearance is not None and scan is not None and len(scan.dynamic_points):
+            stand = self.evaluate(pose, np.zeros(1), np.zeros(1), scan).min_dynamic_clearance
+            ok &= r.min_dynamic_clearance >= float(stand[0]) - 0.01
+        return ok
+
+    def _most_room(self, r: Rollouts, ok: NDArray[np.bool_], scan: Scan | None) -> int:
+        """The admissible candidate with the most room half a metre ahead of its end pose.
+
+        Room is the distance of that point to the floor plan (static distance field) and to
+        the nearest dynamic point: turning away from a robot in front raises it, driving away
+        raises it further.
+        """
+        th = r.theta[:, -1]
+        ex, ey = r.x[:, -1] + 0.5 * np.cos(th), r.y[:, -1] + 0.5 * np.sin(th)
+        room = np.asarray(self.field.query(ex, ey), dtype=np.float64)
+        if scan is not None and len(scan.dynamic_points):
+            pts = scan.dynamic_points
+            d = np.hypot(ex[:, None] - pts[None, :, 0], ey[:, None] - pts[None, :, 1]).min(axis=1)
+            room = np.minimum(room, d)
+        return int(np.argmax(np.where(ok, room, -np.inf)))
 
     def _arc(self, pose: Sequence[float], v: float, w: float) -> NDArray[np.float64]:
         x, y, _ = rollout(pose, np.array([v]), np.array([w]), self.t)
