@@ -16,6 +16,7 @@ from baselines.global_planners import (
     GeneticPlanner,
     make_global_planner,
 )
+from baselines.global_planners.aco_reference import shortcut_path
 from baselines.global_planners.postprocess import (
     adjust_nodes,
     convergence_iteration,
@@ -101,11 +102,32 @@ def test_escape_from_trap() -> None:
         grid, start, goal, np.random.default_rng(0)
     )
     assert ga.length <= 1.05 * optimal
-    aco = AntColonyPlanner(n_iterations=300).plan(grid, start, goal, np.random.default_rng(0))
-    validate_grid_path(grid, aco.cells)
-    # roll-back keeps the first steps into the dead end; the goal heuristic (beta 7) then
-    # reinforces that detour: documented ~13-17 % excess, asserted loosely
-    assert aco.length <= 1.2 * optimal
+    literal = AntColonyPlanner(n_iterations=300).plan(grid, start, goal, np.random.default_rng(0))
+    validate_grid_path(grid, literal.cells)
+    # without the shortcut, roll-back keeps the first steps into the dead end and the goal
+    # heuristic (beta 7) reinforces that detour: ~13-17 % excess (docs/planners_global.md)
+    assert literal.length <= 1.2 * optimal
+    for seed in range(5):  # the shipped configuration: with the shortcut local search
+        aco = AntColonyPlanner(n_iterations=300, shortcut=True).plan(
+            grid, start, goal, np.random.default_rng(seed)
+        )
+        validate_grid_path(grid, aco.cells)
+        assert aco.length <= 1.05 * optimal, (seed, aco.length, optimal)
+
+
+def test_shortcut_removes_detours_hand_built() -> None:
+    """A step into a dead end and back, and a staircase: each is cut to single moves."""
+    grid = load_layout("open_10x10").grid
+    nbr = grid.neighbour_table()
+    w = grid.width
+    cells = [(1, 1), (2, 2), (1, 2), (1, 3), (2, 3), (3, 3), (3, 4)]
+    path = [y * w + x for x, y in cells]
+    move = {(int(nbr[a, d]), a): d for a in range(nbr.shape[0]) for d in range(8) if nbr[a, d] >= 0}
+    dirs = [-1] + [move[(b, a)] for a, b in itertools.pairwise(path)]
+    out, out_dirs = shortcut_path(path, dirs, nbr)
+    assert [(c % w, c // w) for c in out] == [(1, 1), (1, 2), (2, 3), (3, 4)]
+    assert all(nbr[a, d] == b for a, b, d in zip(out, out[1:], out_dirs[1:], strict=False))
+    assert path_length([(c % w, c // w) for c in out]) < path_length(cells)
 
 
 def test_default_ga_trades_length_for_turns() -> None:
@@ -185,15 +207,27 @@ def test_convergence_and_stagnation_iterations() -> None:
 
 
 def test_matlab_20x20_oracle() -> None:
-    """ALGORITHMS §3.1 oracle; ours reaches ≤ 35.22 by ~140 iterations, not ~40 (see docs)."""
+    """ALGORITHMS §3 oracle: ≤ 35.22 within about 40 iterations in ≥ 4 of 5 seeds.
+
+    With the shortcut local search (shipped configs) it holds at 40 iterations; without it the
+    colony needs ~60-140 iterations (docs/planners_global.md), asserted at 200.
+    """
     grid = parse_ascii(MATLAB_20).grid
-    lengths = [
-        AntColonyPlanner(n_iterations=200, allow_corner_cutting=True)
-        .plan(grid, (0, 19), (19, 0), np.random.default_rng(seed))
-        .length
-        for seed in range(5)
-    ]
-    assert sum(length <= 35.22 for length in lengths) >= 4, lengths
+
+    def lengths(n_iterations: int, shortcut: bool) -> list[float]:
+        return [
+            AntColonyPlanner(
+                n_iterations=n_iterations, allow_corner_cutting=True, shortcut=shortcut
+            )
+            .plan(grid, (0, 19), (19, 0), np.random.default_rng(seed))
+            .length
+            for seed in range(5)
+        ]
+
+    fast = lengths(40, True)
+    assert sum(length <= 35.22 for length in fast) >= 4, fast
+    literal = lengths(200, False)
+    assert sum(length <= 35.22 for length in literal) >= 4, literal
 
 
 def test_kernel_matches_reference_distribution() -> None:
@@ -210,6 +244,15 @@ def test_kernel_matches_reference_distribution() -> None:
     (s_n, m_n), (s_p, m_p) = stats["numba"], stats["python"]
     assert abs(s_n - s_p) < 0.06, stats  # ~4 sigma for p ~ 0.5, n = 1500
     assert abs(m_n - m_p) < 0.06 * m_p, stats
+    means = {}
+    for backend in ("numba", "python"):  # the shortcut local search, both backends
+        planner = AntColonyPlanner(
+            n_ants=1000, n_iterations=1, heuristic="edge_goal", beta=2.0, shortcut=True,
+            backend=backend,
+        )  # fmt: skip
+        means[backend] = planner.plan(grid, (6, 4), (11, 4), np.random.default_rng(3)).mean_trace[0]
+    assert abs(means["numba"] - means["python"]) < 0.05 * means["python"], means
+    assert means["python"] < m_p  # shorter than the ants' raw paths
     grid = load_layout("small_warehouse_12x12").grid
     for backend in ("numba", "python"):
         r = AntColonyPlanner(n_ants=20, n_iterations=30, backend=backend).plan(

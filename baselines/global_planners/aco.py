@@ -120,13 +120,41 @@ def _walk(  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def _shortcut(path, dirs, n, nbr, where, wstamp, mark):  # pragma: no cover - compiled
+    # Local search on one ant's path (in place): from each kept cell, jump to the farthest
+    # later path cell that is one legal move away. Returns the new node count.
+    for k in range(n):
+        where[path[k]] = k
+        wstamp[path[k]] = mark
+    i = 0
+    m = 1
+    while i < n - 1:
+        c = path[i]
+        best = i + 1
+        best_d = dirs[i + 1]
+        for d in range(8):
+            j = nbr[c, d]
+            if j >= 0 and wstamp[j] == mark and where[j] > best:
+                best = where[j]
+                best_d = d
+        path[m] = path[best]
+        dirs[m] = best_d
+        m += 1
+        i = best
+    return m
+
+
+@njit(cache=True)
 def _aco_kernel(  # pragma: no cover - compiled
     start, goal, nbr, costs, etab, tau, n_ants, n_iter, alpha, rho, q, quantity, rollback,
-    max_steps, tau_min, tau_max, n_elite, seed, trace, mean_trace, best_path, best_dirs,
+    max_steps, tau_min, tau_max, n_elite, shortcut, seed, trace, mean_trace, best_path,
+    best_dirs,
 ):  # fmt: skip
     n_cells = nbr.shape[0]
     state = np.full(1, seed, dtype=np.uint64)
     stamp = np.zeros(n_cells, dtype=np.int64)
+    where = np.zeros(n_cells, dtype=np.int64)
+    wstamp = np.zeros(n_cells, dtype=np.int64)
     path = np.empty(max_steps + 1, dtype=np.int64)
     dirs = np.empty(max_steps + 1, dtype=np.int64)
     delta = np.zeros_like(tau)
@@ -149,6 +177,8 @@ def _aco_kernel(  # pragma: no cover - compiled
             n = _walk(start, goal, nbr, weight, stamp, mark, path, dirs, max_steps, rollback, state)
             if n < 0:
                 continue
+            if shortcut:
+                n = _shortcut(path, dirs, n, nbr, where, wstamp, mark)
             length = 0.0
             for k in range(1, n):
                 length += costs[dirs[k]]
@@ -194,6 +224,10 @@ class AntColonyPlanner:
         heuristic: eq (12) reading, one of ``HEURISTICS``.
         deposit: eq (13) reading, one of ``DEPOSITS``.
         rollback: on a dead end pop the last cell (kept tabu) instead of discarding the ant.
+        shortcut: local search on every ant's path before its length and deposit (eq 13):
+            from each kept cell jump to the farthest later path cell one legal move away.
+            Removes the detours that roll-back and a strong goal heuristic leave (a step into
+            a dead end and back); every jump shortens the path.
         max_steps: moves (roll-backs included) an ant may make; default 2 × free cells, enough
             for a complete randomised depth-first search.
         allow_corner_cutting: allow diagonal moves past a blocked orthogonal cell (classic
@@ -225,6 +259,7 @@ class AntColonyPlanner:
         heuristic: str = "goal",
         deposit: str = "cycle",
         rollback: bool = True,
+        shortcut: bool = False,
         max_steps: int | None = None,
         allow_corner_cutting: bool = False,
         tau_min: float | None = None,
@@ -252,7 +287,7 @@ class AntColonyPlanner:
         self.params: dict[str, Any] = dict(
             n_ants=int(n_ants), n_iterations=int(n_iterations), alpha=float(alpha),
             beta=float(beta), rho=float(rho), q=float(q), tau0=float(tau0), heuristic=heuristic,
-            deposit=deposit, rollback=bool(rollback), max_steps=max_steps,
+            deposit=deposit, rollback=bool(rollback), shortcut=bool(shortcut), max_steps=max_steps,
             allow_corner_cutting=bool(allow_corner_cutting),
             tau_min=0.0 if tau_min is None else float(tau_min),
             tau_max=0.0 if tau_max is None else float(tau_max), n_elite=float(n_elite),
@@ -347,8 +382,8 @@ class AntColonyPlanner:
             n_best, n_success = _aco_kernel(
                 s, g, nbr, costs, etab, tau, p["n_ants"], k, p["alpha"], p["rho"], p["q"],
                 p["deposit"] == "quantity", p["rollback"], p["max_steps"], p["tau_min"],
-                p["tau_max"], p["n_elite"], np.uint64(rng.integers(1, 2**63 - 1)), trace,
-                mean_trace, best_path, best_dirs,
+                p["tau_max"], p["n_elite"], p["shortcut"], np.uint64(rng.integers(1, 2**63 - 1)),
+                trace, mean_trace, best_path, best_dirs,
             )  # fmt: skip
             best = best_path[:n_best].tolist()
         wall = time.perf_counter() - t0

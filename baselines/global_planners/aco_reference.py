@@ -74,6 +74,8 @@ def aco_reference(
                 tabu.add(path[-1])
             if path[-1] != goal:
                 continue
+            if p.get("shortcut"):
+                path, dirs = shortcut_path(path, dirs, nbr)
             length = float(sum(costs[d] for d in dirs[1:]))
             lengths.append(length)
             for k in range(1, len(path)):  # eq (13)
@@ -95,3 +97,21 @@ def aco_reference(
         trace[it] = best_len
         mean_trace[it] = np.mean(lengths) if lengths else np.nan
     return best, trace, mean_trace, n_success
+
+
+def shortcut_path(
+    path: list[int], dirs: list[int], nbr: NDArray[np.int64]
+) -> tuple[list[int], list[int]]:
+    """From each kept cell, jump to the farthest later path cell one legal move away."""
+    where = {c: k for k, c in enumerate(path)}
+    out, out_dirs, i = [path[0]], [-1], 0
+    while i < len(path) - 1:
+        best, best_d = i + 1, dirs[i + 1]
+        for d in range(8):
+            j = int(nbr[path[i], d])
+            if j >= 0 and where.get(j, -1) > best:
+                best, best_d = where[j], d
+        out.append(path[best])
+        out_dirs.append(best_d)
+        i = best
+    return out, out_dirs

@@ -4,7 +4,7 @@ description: ACO global path + pure-pursuit tracker
 global_planner:
   name: aco
   params: {n_ants: 50, n_iterations: 800, alpha: 1.0, beta: 7.0, rho: 0.3, q: 1.0, tau0: 8.0,
-           heuristic: goal, deposit: cycle, rollback: true}
+           heuristic: goal, deposit: cycle, rollback: true, shortcut: true}
 local_controller:
   name: tracker
   params: {v_max: 1.5, ttc_stop: 1.0}

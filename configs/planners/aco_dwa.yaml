@@ -5,7 +5,7 @@ description: ACO global path + improved DWA (gap-pheromone weights, eqs 19-22)
 global_planner:
   name: aco
   params: {n_ants: 50, n_iterations: 800, alpha: 1.0, beta: 7.0, rho: 0.3, q: 1.0, tau0: 8.0,
-           heuristic: goal, deposit: cycle, rollback: true}
+           heuristic: goal, deposit: cycle, rollback: true, shortcut: true}
 local_controller:
   name: dwa
   params:

@@ -6,7 +6,7 @@ description: ACO-DWA, dynamic obstacles from the camera detections (obstacle_sou
 global_planner:
   name: aco
   params: {n_ants: 50, n_iterations: 800, alpha: 1.0, beta: 7.0, rho: 0.3, q: 1.0, tau0: 8.0,
-           heuristic: goal, deposit: cycle, rollback: true}
+           heuristic: goal, deposit: cycle, rollback: true, shortcut: true}
 local_controller:
   name: dwa
   params:

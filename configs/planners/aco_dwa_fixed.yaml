@@ -3,7 +3,7 @@ description: ACO global path + DWA with fixed weights (0.45, 0.30, 0.25)
 global_planner:
   name: aco
   params: {n_ants: 50, n_iterations: 800, alpha: 1.0, beta: 7.0, rho: 0.3, q: 1.0, tau0: 8.0,
-           heuristic: goal, deposit: cycle, rollback: true}
+           heuristic: goal, deposit: cycle, rollback: true, shortcut: true}
 local_controller:
   name: dwa
   params: {n_v: 9, n_w: 21, horizon: 2.0, rollout_dt: 0.1,
