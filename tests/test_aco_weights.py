@@ -8,6 +8,7 @@ from test_dwa import make_context, open_context, scan_for
 
 from acodwa_env.errors import ConfigError
 from acodwa_env.kinematics import DriveLimits
+from acodwa_env.layouts import load_layout
 from baselines.local_controllers.aco_weights import (
     TERMS,
     W_CAUTION,
@@ -20,6 +21,12 @@ from baselines.local_controllers.aco_weights import (
     pass_through_index,
 )
 from baselines.local_controllers.dwa import DynamicWindowController
+from baselines.local_controllers.scan import (
+    cluster_obstacles,
+    process_scan,
+    static_distance_field,
+    synthetic_scan,
+)
 
 
 def test_eq19_law_of_cosines_oracles():
@@ -152,3 +159,36 @@ def test_deterministic():
             d = _step(a, ctx, (2.5, 6.5, 0.0))
         out.append((d.v, d.w, dict(a.pheromone)))
     assert out[0] == out[1]
+
+
+@pytest.mark.parametrize("fov", [math.pi, 2 * math.pi])
+def test_cluster_kernel_matches_python_reference(fov):
+    """The numba clustering gives the same obstacles as the readable Python version."""
+    grid = load_layout("paper_30x30").grid
+    field = static_distance_field(grid)
+    rng = np.random.default_rng(0)
+    angles = np.linspace(-math.pi, math.pi, 64, endpoint=False)
+    n_checked = 0
+    for _ in range(60):
+        free = grid.free_cells()
+        cx, cy = free[rng.integers(len(free))]
+        pose = (cx + rng.uniform(0.1, 0.9), cy + rng.uniform(0.1, 0.9), rng.uniform(-3, 3))
+        circles = [
+            (pose[0] + rng.uniform(-2.5, 2.5), pose[1] + rng.uniform(-2.5, 2.5), 0.3)
+            for _ in range(rng.integers(0, 4))
+        ]
+        ranges = synthetic_scan(grid, pose, angles, 5.0, circles or None)
+        scan = process_scan(ranges, angles, pose, 5.0, field)
+        for sensing in (3.0, 5.0):
+            a = cluster_obstacles(scan, grid, sensing_range=sensing, fov=fov, backend="numba")
+            b = cluster_obstacles(scan, grid, sensing_range=sensing, fov=fov, backend="python")
+            assert len(a) == len(b)
+            for oa, ob in zip(a, b, strict=True):
+                assert oa.identity == ob.identity and oa.static == ob.static
+                assert oa.distance == ob.distance and oa.bearing == ob.bearing
+                np.testing.assert_array_equal(oa.rays, ob.rays)
+                np.testing.assert_array_equal(oa.point, ob.point)
+            n_checked += len(a)
+    assert n_checked > 200
+    with pytest.raises(ConfigError, match="backend"):
+        cluster_obstacles(scan, grid, backend="fortran")

@@ -37,9 +37,9 @@ def _field(values, ox, oy, res, x, y):  # type: ignore[no-untyped-def]
 
 @njit(cache=True)
 def _pose_clearance(  # type: ignore[no-untyped-def]
-    x, y, th, tk, offsets, radius, probes, hl, hw, values, ox, oy, res, pts, pvel, infl, rate
+    x, y, c, s, tk, offsets, radius, probes, hl, hw, values, ox, oy, res, pts, pvel, infl, rate
 ):
-    c, s = math.cos(th), math.sin(th)
+    # c, s: cosine and sine of the heading (the caller has them from the arc)
     m = math.inf
     for o in range(offsets.size):
         q = _field(values, ox, oy, res, x + offsets[o] * c, y + offsets[o] * s) - radius
@@ -97,20 +97,21 @@ def rollout_clearance(  # type: ignore[no-untyped-def]
         for k in range(nt):
             tk = t[k]
             th = th0 + wi * tk
+            c, s = math.cos(th), math.sin(th)
             if abs(wi) < _W_EPS:
                 mid = th0 + 0.5 * wi * tk
                 x = x0 + vi * tk * math.cos(mid)
                 y = y0 + vi * tk * math.sin(mid)
             else:
-                x = x0 + vi / wi * (math.sin(th) - s0)
-                y = y0 - vi / wi * (math.cos(th) - c0)
+                x = x0 + vi / wi * (s - s0)
+                y = y0 - vi / wi * (c - c0)
             xs[i, k], ys[i, k], ths[i, k] = x, y, th
             cl[i, k], cld[i, k] = _pose_clearance(
-                x, y, th, tk, offsets, radius, probes, hl, hw, values, ox, oy, res, pts, pvel,
+                x, y, c, s, tk, offsets, radius, probes, hl, hw, values, ox, oy, res, pts, pvel,
                 infl, rate,
             )  # fmt: skip
     start, start_d = _pose_clearance(
-        x0, y0, th0, 0.0, offsets, radius, probes, hl, hw, values, ox, oy, res, pts, pvel, infl,
+        x0, y0, c0, s0, 0.0, offsets, radius, probes, hl, hw, values, ox, oy, res, pts, pvel, infl,
         rate,
     )  # fmt: skip
     return xs, ys, ths, cl, cld, start, start_d

@@ -22,6 +22,7 @@ import weakref
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
@@ -190,6 +191,7 @@ def cluster_obstacles(
     fov: float = math.pi,
     dynamic_quantum: float = 1.0,
     merge_same_block: bool = True,
+    backend: str = "numba",
 ) -> list[Obstacle]:
     """Clusters consecutive hits into obstacles (ALGORITHMS §3.1, inputs of eq 19).
 
@@ -208,6 +210,8 @@ def cluster_obstacles(
         fov: angular window centred on the heading, rad.
         dynamic_quantum: grid step of the quantised position used as a dynamic identity, metres.
         merge_same_block: merge adjacent static clusters of the same shelf block.
+        backend: ``"numba"`` (a compiled kernel, the default) or ``"python"`` (the readable
+            reference; ``tests/test_aco_weights.py`` checks that both give the same obstacles).
 
     Returns:
         The obstacles ordered by bearing (counter-clockwise from ``-fov/2``).
@@ -216,6 +220,11 @@ def cluster_obstacles(
         raise ConfigError(
             f"jump, sensing_range and fov must be > 0, got {jump}, {sensing_range}, {fov}"
         )
+    if backend == "numba":
+        return _cluster_numba(scan, grid, jump, sensing_range, fov, dynamic_quantum,
+                              merge_same_block)  # fmt: skip
+    if backend != "python":
+        raise ConfigError(f"backend must be 'numba' or 'python', got {backend!r}")
     ang = np.asarray(scan.angles)
     wrapped = (ang + math.pi) % (2 * math.pi) - math.pi
     order = np.argsort(wrapped, kind="stable")
@@ -243,33 +252,231 @@ def cluster_obstacles(
 
     th = scan.pose[2]
     obstacles: list[Obstacle] = []
-    for g in groups:
+    if not groups:
+        return obstacles
+    # nearest ray of every cluster, and the identities of all clusters at once
+    nearest = np.array([g[int(np.argmin(rng[g]))] for g in groups], dtype=np.int64)
+    rays = order[nearest]
+    near_static = stat[nearest]
+    near_points = scan.points[point_idx[rays]]
+    idents = _identities(near_points, th + wrapped[rays], near_static, grid, dynamic_quantum)
+    for g, k, ray, p, ident in zip(groups, nearest, rays, near_points, idents, strict=True):
         gi = np.asarray(g)
-        k = int(gi[np.argmin(rng[gi])])
-        ray = int(order[k])
         d = float(scan.ranges[ray])
         bearing = float(wrapped[ray])
-        p = scan.points[point_idx[ray]]
-        ident = _identity(p, th + bearing, bool(stat[k]), grid, dynamic_quantum)
+        static = bool(stat[k])
         if (
             merge_same_block
             and obstacles
             and obstacles[-1].static
-            and stat[k]
+            and static
             and obstacles[-1].identity == ident
             and ident[0] == "shelf"
         ):
             prev = obstacles.pop()
-            rays = np.concatenate([prev.rays, order[gi]])
+            merged = np.concatenate([prev.rays, order[gi]])
             if prev.distance <= d:
                 obstacles.append(
-                    Obstacle(prev.distance, prev.bearing, prev.point, True, ident, rays)
+                    Obstacle(prev.distance, prev.bearing, prev.point, True, ident, merged)
                 )
                 continue
-            obstacles.append(Obstacle(d, bearing, p, True, ident, rays))
+            obstacles.append(Obstacle(d, bearing, p, True, ident, merged))
             continue
-        obstacles.append(Obstacle(d, bearing, p, bool(stat[k]), ident, order[gi]))
+        obstacles.append(Obstacle(d, bearing, p, static, ident, order[gi]))
     return obstacles
+
+
+@njit(cache=True)
+def _cluster_kernel(  # pragma: no cover - compiled
+    order, ranges, hit, static_pts, sensing_range, jump, full_ring, px, py, th, wrapped,
+    labels, ox, oy, res, q,
+):  # fmt: skip
+    # Groups of consecutive rays (positions in ``order``) as in the Python reference, the
+    # nearest ray of each, and its identity code: kind 0 dynamic (a, b = quantised x, y),
+    # 1 wall, 2 shelf (a = block label), 3 grazing shelf hit (resolved in Python).
+    n = order.size
+    pidx = np.empty(ranges.size, dtype=np.int64)
+    c = -1
+    for i in range(ranges.size):
+        if hit[i]:
+            c += 1
+        pidx[i] = c
+    ok = np.zeros(n, dtype=np.bool_)
+    stat = np.zeros(n, dtype=np.bool_)
+    rng = np.empty(n)
+    for k in range(n):
+        r = order[k]
+        rng[k] = ranges[r]
+        if hit[r] and ranges[r] <= sensing_range:
+            ok[k] = True
+            stat[k] = static_pts[pidx[r]]
+    gs = np.empty(n, dtype=np.int64)  # group start/end positions (inclusive), in order
+    ge = np.empty(n, dtype=np.int64)
+    ng = 0
+    prev = -2
+    for k in range(n):
+        if not ok[k]:
+            continue
+        if ng == 0 or k - prev > 1 or abs(rng[k] - rng[prev]) > jump or stat[k] != stat[prev]:
+            gs[ng] = k
+            ng += 1
+        ge[ng - 1] = k
+        prev = k
+    wrap = False
+    if full_ring and ng > 1 and gs[0] == 0 and ge[ng - 1] == n - 1:
+        a, b = n - 1, 0
+        if abs(rng[a] - rng[b]) <= jump and stat[a] == stat[b]:
+            wrap = True
+    nearest = np.empty(ng, dtype=np.int64)
+    kind = np.empty(ng, dtype=np.int64)
+    ia = np.zeros(ng, dtype=np.int64)
+    ib = np.zeros(ng, dtype=np.int64)
+    h, w = labels.shape
+    for g in range(ng):
+        best = -1
+        if wrap and g == 0:  # the last group comes first: [gs[ng-1]..n-1] + [0..ge[0]]
+            for k in range(gs[ng - 1], n):
+                if best < 0 or rng[k] < rng[best]:
+                    best = k
+        if not (wrap and g == ng - 1):
+            for k in range(gs[g], ge[g] + 1):
+                if best < 0 or rng[k] < rng[best]:
+                    best = k
+        nearest[g] = best
+        r = order[max(best, 0)]
+        x, y = px[pidx[r]], py[pidx[r]]
+        if not stat[max(best, 0)]:
+            kind[g] = 0
+            ia[g] = round(x / q)
+            ib[g] = round(y / q)
+            continue
+        d = th + wrapped[r]
+        cx = math.floor((x + 0.5 * res * math.cos(d) - ox) / res)
+        cy = math.floor((y + 0.5 * res * math.sin(d) - oy) / res)
+        if cx < 0 or cy < 0 or cx >= w or cy >= h:
+            kind[g] = 1
+        elif labels[cy, cx] > 0:
+            kind[g] = 2
+            ia[g] = labels[cy, cx]
+        else:
+            kind[g] = 3
+    return gs[:ng], ge[:ng], nearest, kind, ia, ib, wrap, stat, pidx
+
+
+_ORDER_CACHE: dict[tuple[bytes, float], tuple[NDArray[np.float64], NDArray[np.int64]]] = {}
+
+
+def _ray_order(
+    angles: NDArray[np.float64], fov: float
+) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """Wrapped ray angles and the angle order of the rays inside ``±fov/2``.
+
+    Cached by the angles' bytes: a lidar's ray angles do not change between scans.
+    """
+    key = (angles.tobytes(), float(fov))
+    hit = _ORDER_CACHE.get(key)
+    if hit is None:
+        wrapped = (angles + math.pi) % (2 * math.pi) - math.pi
+        order = np.argsort(wrapped, kind="stable")
+        order = order[np.abs(wrapped[order]) <= 0.5 * fov + 1e-9]
+        if len(_ORDER_CACHE) > 64:
+            _ORDER_CACHE.clear()
+        hit = _ORDER_CACHE[key] = (wrapped, order)
+    return hit
+
+
+def _cluster_numba(
+    scan: Scan,
+    grid: OccupancyGrid,
+    jump: float,
+    sensing_range: float,
+    fov: float,
+    q: float,
+    merge_same_block: bool,
+) -> list[Obstacle]:
+    """:func:`cluster_obstacles` with its loops in :func:`_cluster_kernel`."""
+    ang = np.ascontiguousarray(scan.angles, dtype=np.float64)
+    wrapped, order = _ray_order(ang, fov)
+    full_ring = fov >= 2 * math.pi - 1e-6 and order.size == scan.ranges.size
+    pts = np.asarray(scan.points, dtype=np.float64).reshape(-1, 2)
+    th = float(scan.pose[2])
+    gs, ge, nearest, kind, ia, ib, wrap, stat, pidx = _cluster_kernel(
+        order, np.ascontiguousarray(scan.ranges, dtype=np.float64),
+        np.ascontiguousarray(scan.hit), np.ascontiguousarray(scan.static),
+        float(sensing_range), float(jump), full_ring, np.ascontiguousarray(pts[:, 0]),
+        np.ascontiguousarray(pts[:, 1]), th, wrapped, shelf_block_labels(grid),
+        float(grid.origin[0]), float(grid.origin[1]), float(grid.resolution), float(q),
+    )  # fmt: skip
+    ng = len(gs)
+    obstacles: list[Obstacle] = []
+    for g in range(ng - 1 if wrap else ng):
+        if wrap and g == 0:
+            gi = np.concatenate([np.arange(gs[-1], order.size), np.arange(0, ge[0] + 1)])
+        else:
+            gi = np.arange(gs[g], ge[g] + 1)
+        k = int(nearest[g])
+        ray = int(order[k])
+        d = float(scan.ranges[ray])
+        bearing = float(wrapped[ray])
+        p = pts[pidx[ray]]
+        code = int(kind[g])
+        if code == 0:
+            ident: tuple[object, ...] = ("dyn", int(ia[g]), int(ib[g]))
+        elif code == 1:
+            ident = ("wall", 0)
+        elif code == 2:
+            ident = ("shelf", int(ia[g]))
+        else:
+            ident = _identity(p, th + bearing, True, grid, q)
+        static = bool(stat[k])
+        rays = order[gi]
+        if (
+            merge_same_block
+            and obstacles
+            and obstacles[-1].static
+            and static
+            and obstacles[-1].identity == ident
+            and ident[0] == "shelf"
+        ):
+            prev = obstacles.pop()
+            merged = np.concatenate([prev.rays, rays])
+            if prev.distance <= d:
+                obstacles.append(
+                    Obstacle(prev.distance, prev.bearing, prev.point, True, ident, merged)
+                )
+                continue
+            obstacles.append(Obstacle(d, bearing, p, True, ident, merged))
+            continue
+        obstacles.append(Obstacle(d, bearing, p, static, ident, rays))
+    return obstacles
+
+
+def _identities(
+    points: NDArray[np.float64],
+    directions: NDArray[np.float64],
+    static: NDArray[np.bool_],
+    grid: OccupancyGrid,
+    q: float,
+) -> list[tuple[object, ...]]:
+    """:func:`_identity` of many cluster points at once (one label lookup, vectorised probes)."""
+    labels = shelf_block_labels(grid)
+    probe = points + 0.5 * grid.resolution * np.stack([np.cos(directions), np.sin(directions)], 1)
+    cx = np.floor((probe[:, 0] - grid.origin[0]) / grid.resolution).astype(np.int64)
+    cy = np.floor((probe[:, 1] - grid.origin[1]) / grid.resolution).astype(np.int64)
+    inside = (cx >= 0) & (cy >= 0) & (cx < grid.width) & (cy < grid.height)
+    lab = np.zeros(len(points), dtype=np.int64)
+    lab[inside] = labels[cy[inside], cx[inside]]
+    out: list[tuple[object, ...]] = []
+    for i in range(len(points)):
+        if not static[i]:
+            out.append(("dyn", round(float(points[i, 0]) / q), round(float(points[i, 1]) / q)))
+        elif not inside[i]:
+            out.append(("wall", 0))
+        elif lab[i] > 0:
+            out.append(("shelf", int(lab[i])))
+        else:
+            out.append(_identity(points[i], float(directions[i]), True, grid, q))
+    return out
 
 
 def synthetic_scan(
