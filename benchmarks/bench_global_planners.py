@@ -88,6 +88,15 @@ def main() -> None:
     ref_planner = AntColonyPlanner(n_iterations=n_ref, backend="python")
     aco_ref = median_time(lambda: ref_planner.plan(grid, START, GOAL, rng(1)), 1) * K / n_ref
     rows += [("ACO 50 ants x 800 (numba)", aco, None), ("ACO reference (Python)", aco_ref, aco)]
+    sc = median_time(
+        lambda: AntColonyPlanner(shortcut=True).plan(grid, START, GOAL, rng(1)), args.repeats
+    )
+    sc_planner = AntColonyPlanner(n_iterations=n_ref, backend="python", shortcut=True)
+    sc_ref = median_time(lambda: sc_planner.plan(grid, START, GOAL, rng(1)), 1) * K / n_ref
+    rows += [
+        ("ACO + shortcut, shipped configs (numba)", sc, None),
+        ("ACO + shortcut reference (Python)", sc_ref, sc),
+    ]
     ga = median_time(lambda: GeneticPlanner().plan(grid, START, GOAL, rng(1)), args.repeats)
     code = GA_REFERENCE.format(root=str(ROOT), n=n_ref * 2, s=START, t=GOAL)
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
@@ -110,7 +119,12 @@ def main() -> None:
     print(f"\nConvergence over {args.seeds} seeds (A* length {a_len:.2f} m); median [IQR]:\n")
     print("| planner | k_conv | stagnation (W=50) | length / A* | turns | wall time |")
     print("|---|---|---|---|---|---|")
-    for name, planner in (("ACO", AntColonyPlanner()), ("GA", GeneticPlanner())):
+    planners = (
+        ("ACO", AntColonyPlanner()),
+        ("ACO + shortcut (shipped)", AntColonyPlanner(shortcut=True)),
+        ("GA", GeneticPlanner()),
+    )
+    for name, planner in planners:
         res = [planner.plan(grid, START, GOAL, rng(seed)) for seed in range(args.seeds)]
         kc = [r.info["convergence_iteration"] for r in res]
         st = [r.info["stagnation_iteration"] or K for r in res]

@@ -29,7 +29,7 @@ weights:
            hard_gap_filter: false, sensing_range: 3.0}
 navigation:
   lookahead: 1.5
-  replan_iterations: 200  # first plan: the full 800; new tasks / replans: 200 (stagnation ~84)
+  replan_iterations: 200  # first plan: the full 800; new tasks / replans: 200 (stagnation ~60 with the shortcut)
   replan_block_time: 3.0
   prune_margin: null    # 0.45 follows the line-of-sight-pruned path: faster on A*, unstable on ACO paths
   corner_margin: 1.0    # corner speed applies 1 m before the vertex

@@ -7,5 +7,5 @@ local_controller:
   name: tracker
   params: {v_max: 1.5, ttc_stop: 1.0}
 # replan_iterations: the first plan of an episode uses the full 800; later plans (new tasks in
-# handling mode, blocked replans) 200 (ACO stagnates at ~84 here, docs/planners_global.md)
+# handling mode, blocked replans) 200 (GA: stagnation ~28, docs/planners_global.md)
 navigation: {lookahead: 1.0, replan_block_time: 3.0, replan_iterations: 200}
