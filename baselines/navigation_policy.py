@@ -437,7 +437,10 @@ class NavigationPolicy:
         d = self.decision
         far = np.hypot(*(self.goal - pose[:2])) > max(2 * ctx.goal_tolerance, 0.5)
         still = abs(vel[0]) < 0.05 and d.v < 0.05 and abs(d.w) < 0.1
-        stuck = (d.recovery is not None or still) and far
+        # commanding motion without moving: pushing against a robot or a shelf corner (the
+        # tracker's turn in place is never stopped by its TTC check)
+        pushing = abs(vel[0]) < 0.05 and abs(vel[1]) < 0.1 and (d.v > 0.1 or abs(d.w) > 0.3)
+        stuck = (d.recovery is not None or still or pushing) and far
         self._blocked = self._blocked + ctx.dt if stuck else 0.0
         if self._blocked > self.replan_block_time and self.global_planner is not None:
             near = scan.dynamic_points

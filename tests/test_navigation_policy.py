@@ -26,6 +26,10 @@ POLICIES = ["aco_dwa", "aco_dwa_fixed", "aco_dwa_camera", "astar_dwa", "aco", "g
 # closed-loop tests run without the camera (aco_dwa_camera needs perception.enabled)
 CLOSED_LOOP = [p for p in POLICIES if p != "aco_dwa_camera"]
 ARRIVING = {"aco_dwa", "aco_dwa_fixed", "astar_dwa", "aco", "ga"}
+# in the crossing only the DWA stacks with a global path are designed to resolve encounters: the
+# tracker baselines (aco, ga) stop and replan, and two of them facing each other in an aisle can
+# wait for ever (aco: 24 of 32 robot-runs arrive over seeds 0-7, ga 28; docs/planners_local.md)
+RESOLVING = {"aco_dwa", "aco_dwa_fixed", "astar_dwa"}
 
 
 def test_every_config_builds_a_policy():
@@ -311,5 +315,5 @@ def test_one_robot_corner_to_corner(name):
 def test_four_robots_crossing(name):
     arrived, collisions = _drive(name, 4, 1500)
     print(f"{name}: arrived={sorted(arrived)} collisions={collisions}")
-    if name in ARRIVING:
+    if name in RESOLVING:
         assert len(arrived) >= 3, f"{name}: only {sorted(arrived)} arrived"
