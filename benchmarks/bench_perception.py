@@ -5,17 +5,22 @@ three condition levels (nominal, hard, extreme: lighting gain, response gamma, u
 cast shadows, sensor noise, blur), runs the whole pipeline on each and prints Markdown tables:
 recall, precision, median position error within 5 m, classification accuracy, time per frame
 (median per-frame ``time.process_time()`` CPU time and wall time, with the expected view cached
-and with it rendered).
+and with it produced from the pose: the headline figure, checked against the 5 ms target),
+the per-stage CPU medians, and the same figures for the previous implementation
+(``Perception(method="reference")``, numpy stages, its own templates) on the same frames in the
+same run, as ratios. The load average is printed with the figures (the machine is shared).
 
 Usage::
 
-    .venv/bin/python benchmarks/bench_perception.py [--frames 150] [--seed 0]
+    .venv/bin/python benchmarks/bench_perception.py [--frames 150] [--seed 0] [--no-reference]
+    .venv/bin/python benchmarks/bench_perception.py --stages --frames 80   # per-stage ratios
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import statistics
 import time
 
@@ -32,6 +37,8 @@ LEVELS = {
     "extreme": ((0.3, 2.4), (0.6, 1.6), 0.4, 0.7, 14.0, 1.5),
 }
 MATCH_RADIUS = 0.75  # m: a detection within this distance of a true centre is a hit
+TARGET_MS = 5.0  # the acceptance criterion: whole pipeline per 320 x 240 frame, CPU
+STAGES = ("expected", "segment", "interpret")
 
 
 def sample_frame(perc: Perception, open_view: Renderer, rng: np.random.Generator, max_tries=50):
@@ -105,38 +112,18 @@ def sample_lighting(level: str, rng: np.random.Generator) -> LightingConfig:
     )
 
 
-def run_level(level: str, n_frames: int, seed: int) -> dict[str, float]:
-    _, _, _, _, noise, blur = LEVELS[level]
-    layout = load_layout("paper_30x30")
-    perc = Perception(layout, {"noise_std": noise, "blur_sigma": blur})
-    w, h = layout.grid.width, layout.grid.height
-    free = parse_ascii("\n".join(["." * w] * h), name="open", resolution=layout.grid.resolution)
-    open_view = Renderer(free, perc.camera_config, walls=False)
-    rng = np.random.default_rng(seed)
-    n_true = n_det = n_hit = n_cls = 0
-    errs: list[float] = []
-    times: list[float] = []
-    times_total: list[float] = []
-    cpu: list[float] = []
-    cpu_total: list[float] = []
-    for _ in range(n_frames):
-        sample = sample_frame(perc, open_view, rng)
-        if sample is None:
-            continue
-        pose, objs = sample
-        fr = perc.render(pose, objs, rng, sample_lighting(level, rng))
-        perc.clear_cache()  # time the expected-view render too (as for a new pose)
-        t0, c0 = time.perf_counter(), time.process_time()
-        dets, _ = perc.detect_stages(fr.image, pose)
-        t1, c1 = time.perf_counter(), time.process_time()
-        perc.detect_stages(fr.image, pose)  # same pose again: expected view cached
-        t2, c2 = time.perf_counter(), time.process_time()
-        times_total.append(1e3 * (t1 - t0))
-        times.append(1e3 * (t2 - t1))
-        cpu_total.append(1e3 * (c1 - c0))
-        cpu.append(1e3 * (c2 - c1))
-        n_true += len(objs)
-        n_det += len(dets)
+class _Score:
+    """Hits, detections and timings of one implementation over the frames of a level."""
+
+    def __init__(self) -> None:
+        self.n_det = self.n_hit = self.n_cls = 0
+        self.errs: list[float] = []
+        self.t: dict[str, list[float]] = {
+            k: [] for k in ("cpu_total", "wall_total", "cpu_cached", "wall_cached", *STAGES)
+        }
+
+    def add(self, dets, objs, pose) -> None:
+        self.n_det += len(dets)
         used: set[int] = set()
         for o in objs:
             dist = [
@@ -147,22 +134,173 @@ def run_level(level: str, n_frames: int, seed: int) -> dict[str, float]:
                 continue
             j = int(np.argmin(dist))
             used.add(j)
-            n_hit += 1
-            n_cls += dets[j].class_name == CLASSES[int(o[6])]
+            self.n_hit += 1
+            self.n_cls += dets[j].class_name == CLASSES[int(o[6])]
             if math.hypot(o[0] - pose[0], o[1] - pose[1]) <= 5.0:
-                errs.append(dist[j])
-    return {
-        "frames": n_frames,
-        "objects": n_true,
-        "recall": n_hit / max(n_true, 1),
-        "precision": n_hit / max(n_det, 1),
-        "median_err_5m": statistics.median(errs) if errs else math.nan,
-        "accuracy": n_cls / max(n_hit, 1),
-        "ms_pipeline": statistics.median(times),
-        "ms_with_render": statistics.median(times_total),
-        "cpu_pipeline": statistics.median(cpu),
-        "cpu_with_render": statistics.median(cpu_total),
+                self.errs.append(dist[j])
+
+    def summary(self, n_frames: int, n_true: int) -> dict[str, float]:
+        med = {k: 1e3 * statistics.median(v) if v else math.nan for k, v in self.t.items()}
+        return {
+            "frames": n_frames,
+            "objects": n_true,
+            "recall": self.n_hit / max(n_true, 1),
+            "precision": self.n_hit / max(self.n_det, 1),
+            "median_err_5m": statistics.median(self.errs) if self.errs else math.nan,
+            "accuracy": self.n_cls / max(self.n_hit, 1),
+            "ms_pipeline": med["wall_cached"],
+            "ms_with_render": med["wall_total"],
+            "cpu_pipeline": med["cpu_cached"],
+            "cpu_with_render": med["cpu_total"],
+            **{f"cpu_{k}": med[k] for k in STAGES},
+        }
+
+
+def _time_frame(perc: Perception, fr, pose, objs, score: _Score) -> None:
+    """Times one frame: whole pipeline from the pose (expected view produced), then cached."""
+    # the simulator has just rendered the frame (as in the env): same cache state for both
+    perc.renderer.render(pose, objs, with_expected=False)
+    perc.clear_cache()  # the expected view is produced from the pose, as for a new pose
+    stage: dict[str, float] = {}
+    t0, c0 = time.perf_counter(), time.process_time()
+    dets, _ = perc.detect_stages(fr.image, pose, timings=stage)
+    t1, c1 = time.perf_counter(), time.process_time()
+    perc.detect_stages(fr.image, pose)  # same pose again: expected view cached
+    t2, c2 = time.perf_counter(), time.process_time()
+    score.t["wall_total"].append(t1 - t0)
+    score.t["cpu_total"].append(c1 - c0)
+    score.t["wall_cached"].append(t2 - t1)
+    score.t["cpu_cached"].append(c2 - c1)
+    for k in STAGES:
+        score.t[k].append(stage[k])
+    score.add(dets, objs, pose)
+
+
+def run_level(
+    level: str, n_frames: int, seed: int, reference: bool = True
+) -> tuple[dict[str, float], dict[str, float] | None]:
+    """Accuracy and timings of a level: ``(kernel, reference or None)``."""
+    _, _, _, _, noise, blur = LEVELS[level]
+    layout = load_layout("paper_30x30")
+    cam = {"noise_std": noise, "blur_sigma": blur}
+    perc = Perception(layout, cam)
+    ref = Perception(layout, cam, method="reference") if reference else None
+    w, h = layout.grid.width, layout.grid.height
+    free = parse_ascii("\n".join(["." * w] * h), name="open", resolution=layout.grid.resolution)
+    open_view = Renderer(free, perc.camera_config, walls=False)
+    rng = np.random.default_rng(seed)
+    frames = []
+    for _ in range(n_frames):
+        sample = sample_frame(perc, open_view, rng)
+        if sample is None:
+            continue
+        pose, objs = sample
+        frames.append((pose, objs, perc.render(pose, objs, rng, sample_lighting(level, rng))))
+    n_true = sum(len(objs) for _, objs, _ in frames)
+    # each implementation times all frames in turn (not interleaved: the other's working set
+    # would sit in the caches); compiled kernels are loaded before timing
+    out = []
+    for p in (perc, ref):
+        if p is None:
+            out.append(None)
+            continue
+        score = _Score()
+        p.detect(frames[0][2].image, frames[0][0])
+        for pose, objs, fr in frames:
+            _time_frame(p, fr, pose, objs, score)
+        out.append(score.summary(n_frames, n_true))
+    return out[0], out[1]
+
+
+def stage_ratios(n_frames: int, seed: int) -> None:
+    """Prints CPU medians of each compiled stage against its numpy reference (Markdown).
+
+    Nominal frames; kernel and reference are called alternately on each frame (so both see
+    the other's cache footprint), OpenCV single-threaded for both.
+    """
+    import cv2
+
+    from acodwa_env.perception import pipeline as pl
+    from acodwa_env.perception import templates as tp
+
+    _, _, _, _, noise, blur = LEVELS["nominal"]
+    layout = load_layout("paper_30x30")
+    cam = {"noise_std": noise, "blur_sigma": blur}
+    perc = Perception(layout, cam)
+    ref = Perception(layout, cam, templates=perc.templates, method="reference")
+    r, cfg, camera = perc.renderer, perc.pipeline_config, perc.camera
+    w, h = layout.grid.width, layout.grid.height
+    free = parse_ascii("\n".join(["." * w] * h), name="open", resolution=layout.grid.resolution)
+    open_view = Renderer(free, perc.camera_config, walls=False)
+    rng = np.random.default_rng(seed)
+    data = []
+    for _ in range(n_frames):
+        sample = sample_frame(perc, open_view, rng)
+        if sample is None:
+            continue
+        pose, objs = sample
+        fr = perc.render(pose, objs, rng, sample_lighting("nominal", rng))
+        exp, floor, bg = perc.expected(pose)
+        seg = pl.segment(fr.image, exp, cfg, floor, bg)
+        data.append((pose, fr.image, exp, floor, bg, pl.denoise(fr.image), seg))
+
+    def fresh(method: str):
+        def run(d):
+            r._cache_key = None
+            return r.expected(d[0], method)
+
+        return run
+
+    pairs = {
+        "expected view + floor mask from the pose": (fresh("kernel"), fresh("reference")),
+        "eq (6) fit": (
+            lambda d: pl.fit_photometric(d[5], d[4]),
+            lambda d: pl.fit_photometric_reference(d[5], d[4]),
+        ),
+        "segmentation (eqs 3-7, shade, morphology, contours)": (
+            lambda d: pl.segment(d[1], d[2], cfg, d[3], d[4]),
+            lambda d: pl.segment_reference(d[1], d[2], cfg, d[3], d[4]),
+        ),
+        "level profiles (all blobs of a frame)": (
+            lambda d: [tp.level_profile(b, camera) for b in d[6].blobs],
+            lambda d: [tp.level_profile_reference(b, camera) for b in d[6].blobs],
+        ),
+        "eq (8) edge features (all blobs of a frame)": (
+            lambda d: [tp.edge_feature(d[6].denoised, b, camera) for b in d[6].blobs],
+            lambda d: [tp.edge_feature_reference(d[6].denoised, b, camera) for b in d[6].blobs],
+        ),
+        "interpretation (all blobs, splits included)": (
+            lambda d: [perc._explain(d[6].denoised, b, cfg.split_depth, False) for b in d[6].blobs],
+            lambda d: [ref._explain(d[6].denoised, b, cfg.split_depth, False) for b in d[6].blobs],
+        ),
     }
+    prev = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    print(f"load average at start (1, 5, 15 min): {_load()}; {len(data)} nominal frames")
+    print("| stage | kernel ms CPU | reference ms CPU | ratio |")
+    print("|---|---|---|---|")
+    try:
+        for name, (fk, fr) in pairs.items():
+            tk: list[float] = []
+            tr: list[float] = []
+            for _ in range(3):
+                for d in data:
+                    c = time.process_time()
+                    fk(d)
+                    tk.append(time.process_time() - c)
+                    c = time.process_time()
+                    fr(d)
+                    tr.append(time.process_time() - c)
+            mk, mr = 1e3 * statistics.median(tk), 1e3 * statistics.median(tr)
+            print(f"| {name} | {mk:.3f} | {mr:.3f} | {mr / mk:.1f}x |", flush=True)
+    finally:
+        cv2.setNumThreads(prev)
+    print(f"load average at end (1, 5, 15 min): {_load()}")
+
+
+def _load() -> str:
+    one, five, fifteen = os.getloadavg()
+    return f"{one:.2f}, {five:.2f}, {fifteen:.2f}"
 
 
 def save_figures(out_dir: str, seed: int = 3) -> None:
@@ -222,15 +360,29 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--levels", nargs="*", default=list(LEVELS))
     ap.add_argument("--figures", default=None, help="write the stage images to this folder")
+    ap.add_argument(
+        "--stages", action="store_true",
+        help="only the per-stage kernel / reference ratios (nominal frames)",
+    )  # fmt: skip
+    ap.add_argument(
+        "--no-reference", action="store_true",
+        help="skip the previous implementation (no ratios; about 3x faster)",
+    )  # fmt: skip
     args = ap.parse_args()
     if args.figures:
         save_figures(args.figures)
         return
+    if args.stages:
+        stage_ratios(args.frames, args.seed)
+        return
+    print(f"load average at start (1, 5, 15 min): {_load()}")
     print("| level | frames | objects | recall | precision | median err <= 5 m (m) | "
           "class. acc. | pipeline ms CPU / wall | incl. expected view ms CPU / wall |")  # fmt: skip
     print("|---|---|---|---|---|---|---|---|---|")
+    results = {}
     for level in args.levels:
-        r = run_level(level, args.frames, args.seed)
+        r, ref = run_level(level, args.frames, args.seed, not args.no_reference)
+        results[level] = (r, ref)
         print(
             f"| {level} | {r['frames']} | {r['objects']} | {r['recall']:.3f} | "
             f"{r['precision']:.3f} | {r['median_err_5m']:.3f} | {r['accuracy']:.3f} | "
@@ -238,6 +390,46 @@ def main() -> None:
             f"{r['cpu_with_render']:.1f} / {r['ms_with_render']:.1f} |",
             flush=True,
         )
+    print(f"load average at end (1, 5, 15 min): {_load()}")
+    if not args.no_reference:
+        print("\nPrevious implementation (method='reference'), same frames, same run:\n")
+        print("| level | recall | precision | median err <= 5 m (m) | class. acc. | "
+              "pipeline ms CPU / wall | incl. expected view ms CPU / wall | "
+              "speed-up CPU, pipeline / incl. expected view |")  # fmt: skip
+        print("|---|---|---|---|---|---|---|---|")
+        for level, (r, ref) in results.items():
+            print(
+                f"| {level} | {ref['recall']:.3f} | {ref['precision']:.3f} | "
+                f"{ref['median_err_5m']:.3f} | {ref['accuracy']:.3f} | "
+                f"{ref['cpu_pipeline']:.1f} / {ref['ms_pipeline']:.1f} | "
+                f"{ref['cpu_with_render']:.1f} / {ref['ms_with_render']:.1f} | "
+                f"{ref['cpu_pipeline'] / r['cpu_pipeline']:.1f}x / "
+                f"{ref['cpu_with_render'] / r['cpu_with_render']:.1f}x |"
+            )
+    print("\nStage medians, ms CPU (expected view from the pose; segmentation eqs 3-7, shade,")
+    print("morphology, contours; interpretation eq 8, splits, eq 2), per frame:\n")
+    print("| level | expected view | segmentation | interpretation |"
+          + (" reference (same stages) | ratio |" if not args.no_reference else ""))  # fmt: skip
+    print("|---|---|---|---|" + ("---|---|" if not args.no_reference else ""))
+    for level, (r, ref) in results.items():
+        row = " | ".join(f"{r[f'cpu_{k}']:.2f}" for k in STAGES)
+        extra = ""
+        if ref is not None:
+            extra = (
+                " "
+                + " / ".join(f"{ref[f'cpu_{k}']:.2f}" for k in STAGES)
+                + " | "
+                + " / ".join(f"{ref[f'cpu_{k}'] / max(r[f'cpu_{k}'], 1e-9):.1f}x" for k in STAGES)
+                + " |"
+            )
+        print(f"| {level} | {row} |{extra}")
+    nominal = results.get("nominal", next(iter(results.values())))[0]
+    met = nominal["cpu_with_render"] <= TARGET_MS
+    print(
+        f"\nTarget <= {TARGET_MS:.0f} ms per frame for the whole pipeline incl. the expected view "
+        f"(median CPU, {'nominal' if 'nominal' in results else args.levels[0]}): "
+        f"{nominal['cpu_with_render']:.2f} ms -> {'MET' if met else 'NOT MET'}"
+    )
     print("\nlevels (gain, response gamma, max gradient, max shadow, noise sigma, blur sigma):")
     for k, v in LEVELS.items():
         print(f"- {k}: {v}")

@@ -235,3 +235,193 @@ def test_expected_view_cache(perception):
     perception.clear_cache()
     b = perception.expected(POSE)
     assert b is not a and np.array_equal(a[0], b[0])
+
+
+# --------------------------------------------------------------------------- compiled kernels
+# Each compiled stage is compared with the numpy implementation it replaced (method="reference").
+
+PAPER_POSES = [
+    (1.5, 25.0, 0.0),
+    (4.5, 4.5, 0.8),
+    (15.5, 15.5, -2.4),
+    (28.5, 1.5, 2.0),
+    (0.5, 29.5, -0.3),
+    (12.3, 20.7, math.pi),
+]
+
+
+@pytest.fixture(scope="module")
+def paper_renderer() -> Renderer:
+    return Renderer(load_layout("paper_30x30"), CameraConfig(noise_std=3.0, blur_sigma=0.6))
+
+
+@pytest.mark.parametrize("pose", PAPER_POSES)
+def test_static_kernel_matches_reference_bit_for_bit(paper_renderer, pose):
+    r = paper_renderer
+    a = r._static_view_kernel(pose, True)
+    b = r._static_view_reference(pose)
+    lean = r._static_view_kernel(pose, False)
+    for st in (a, lean):
+        assert np.array_equal(st.image, b.image)  # level-view radiance, float32
+        assert np.array_equal(st.floor, b.floor)
+    for name in ("depth", "label", "top", "t_in", "nx", "ny", "fu"):
+        assert np.array_equal(getattr(a.cast, name), getattr(b.cast, name)), name
+    for u, v in zip(a.floor_points(), b.floor_points(), strict=True):
+        assert np.array_equal(u, v)
+    # the warp is bit-exact with cv2.remap: the expected view and its floor mask are equal
+    view, floor = r.expected(pose)
+    view_ref, floor_ref = r.expected(pose, method="reference")
+    assert np.array_equal(view, view_ref) and np.array_equal(floor, floor_ref)
+
+
+def test_rendered_frames_match_reference(paper_renderer):
+    r = paper_renderer
+    pose = (1.5, 25.0, 0.0)
+    objs = [make_object("robot", 3.8, 24.2, 0.4), make_object("worker", 6.0, 25.5, 0.0)]
+    light = LightingConfig(gain=1.2, gradient=0.1, shadow_strength=0.5)
+    a = r.render(pose, objs, lighting=light, rng=np.random.default_rng(0))
+    b = r.render(pose, objs, lighting=light, rng=np.random.default_rng(0), method="reference")
+    for name in ("image", "expected", "object_mask"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
+def test_expected_view_of_empty_frame_matches_its_static_part(paper_renderer):
+    # the expected view (eq 7's B) is the frame without dynamic objects under nominal light
+    r = paper_renderer
+    for pose in PAPER_POSES[:3]:
+        fr = r.render(pose, [], lighting=LightingConfig(shadows=False))
+        assert np.array_equal(fr.image, fr.expected)
+        assert np.array_equal(r.expected(pose)[0], fr.expected)
+
+
+def test_exact_median_kernel():
+    from acodwa_env.perception.kernels import median
+
+    rng = np.random.default_rng(0)
+    for t in range(400):
+        n = int(rng.integers(1, 40)) if t % 2 else int(rng.integers(2000, 12000))
+        x = [
+            rng.normal(size=n),
+            np.round(rng.normal(size=n), 1),
+            np.abs(rng.standard_cauchy(n)),
+            np.full(n, 3.0),
+            np.sort(rng.normal(size=n)),
+        ][t % 5]
+        assert median(np.concatenate([x, [1e9, -1e9]]), n, np.empty(n)) == np.median(x)
+
+
+def test_fit_photometric_kernel_matches_reference(perception):
+    from acodwa_env.perception.pipeline import fit_photometric_reference
+
+    rng = np.random.default_rng(5)
+    objs = [make_object("cart", POSE[0] + 4.0, POSE[1] + 0.5, 0.4)]
+    for light in (LightingConfig(gain=1.3, response_gamma=1.2, gradient=0.2), LightingConfig()):
+        fr = perception.render(POSE, objs, rng, light)
+        den, bg = denoise(fr.image), denoise(fr.expected)
+        for spatial in (True, False):
+            a = fit_photometric(den, bg, spatial=spatial)
+            b = fit_photometric_reference(den, bg, spatial=spatial)
+            assert abs(a.gamma - b.gamma) < 1e-5 and abs(a.c0 - b.c0) < 1e-5
+            assert np.allclose(a.quad, b.quad, atol=1e-5) and len(a.quad) == len(b.quad)
+            assert abs(a.sigma - b.sigma) < 1e-3
+    flat = np.full((30, 30), 3, np.uint8)  # too few usable pixels: identity, std of f - B
+    a, b = fit_photometric(flat, flat + 1), fit_photometric_reference(flat, flat + 1)
+    assert (a.gamma, a.c0, a.quad) == (b.gamma, b.c0, b.quad) == (1.0, 0.0, ())
+    assert abs(a.sigma - b.sigma) < 1e-9
+
+
+def test_segment_kernels_match_reference(perception):
+    from acodwa_env.perception.pipeline import segment_reference
+
+    rng = np.random.default_rng(6)
+    objs = [
+        make_object("robot", POSE[0] + 3.0, POSE[1] - 0.8, 0.3),
+        make_object("worker", POSE[0] + 5.0, POSE[1] + 1.0, 0.0),
+    ]
+    light = LightingConfig(gain=0.8, response_gamma=1.1, shadow_strength=0.6, light_elevation=0.7)
+    fr = perception.render(POSE, objs, rng, light)
+    exp, floor, bg = perception.expected(POSE)
+    a = segment(fr.image, exp, perception.pipeline_config, floor, bg)
+    b = segment_reference(fr.image, exp, perception.pipeline_config, floor, bg)
+    assert abs(a.delta - b.delta) < 1e-3
+    assert np.abs(a.calibrated - b.calibrated).max() < 1e-2
+    assert np.array_equal(a.foreground, b.foreground)
+    assert b.shade.any()  # the frame has cast shadows to remove
+    assert (a.shade != b.shade).mean() < 1e-3  # window statistics: float64 sums vs float32
+    assert (a.mask != b.mask).mean() < 1e-3
+    assert [(x.x, x.y, x.w, x.h) for x in a.blobs] == [(x.x, x.y, x.w, x.h) for x in b.blobs]
+
+
+def test_blob_kernels_match_reference(perception):
+    from acodwa_env.perception import templates as tp
+
+    objs = [
+        make_object("robot", POSE[0] + 2.8, POSE[1], 0.3),
+        make_object("worker", POSE[0] + 6.5, POSE[1] + 0.1, 0.0),
+        make_object("cart", POSE[0] + 4.0, POSE[1] - 1.5, 1.0),
+    ]
+    fr = perception.render(POSE, objs, np.random.default_rng(3), LightingConfig(shadows=False))
+    seg = segment(fr.image, *perception.expected(POSE)[:1], perception.pipeline_config)
+    ref = Perception(OPEN, {"noise_std": 2.0}, templates=perception.templates, method="reference")
+    cam = perception.camera
+    blobs = list(seg.blobs)
+    for blob in seg.blobs:
+        cuts, cuts_ref = perception._cuts(blob), ref._cuts(blob)
+        assert len(cuts) == len(cuts_ref) > 0
+        for (a, b, s), (a2, b2, s2) in zip(cuts, cuts_ref, strict=True):
+            assert s == s2
+            for u, v in ((a, a2), (b, b2)):
+                assert (u.x, u.y, u.w, u.h, u.area) == (v.x, v.y, v.w, v.h, v.area)
+                assert np.array_equal(u.mask, v.mask) and np.array_equal(u.contour, v.contour)
+            blobs += [a, b]
+    n_feat = 0
+    for blob in blobs:
+        p, q = tp.level_profile(blob, cam), tp.level_profile_reference(blob, cam)
+        for name in ("ul", "v_low", "v_high", "bottom", "top", "count"):
+            assert np.array_equal(getattr(p, name), getattr(q, name)), name
+        assert p.col0 == q.col0
+        c, c2 = tp.contact_points(blob, cam, p), tp.contact_points_reference(blob, cam, q)
+        assert np.array_equal(c, c2)
+        f, f2 = (
+            tp.edge_feature(seg.denoised, blob, cam, 2.0, p),
+            tp.edge_feature_reference(seg.denoised, blob, cam, 2.0, q),
+        )
+        assert (f is None) == (f2 is None)  # None: no ground contact below the horizon
+        if f is None:
+            continue
+        n_feat += 1
+        assert float(f @ f2) / float(np.linalg.norm(f) * np.linalg.norm(f2)) > 0.999
+    assert n_feat >= 4
+
+
+def test_reference_method_gives_the_same_detections(perception):
+    ref = Perception(OPEN, {"noise_std": 2.0}, templates=perception.templates, method="reference")
+    objs = [
+        make_object("robot", POSE[0] + 2.8, POSE[1], 0.3),
+        make_object("worker", POSE[0] + 6.5, POSE[1] + 0.1, 0.0),
+    ]
+    fr = perception.render(POSE, objs, np.random.default_rng(3), LightingConfig())
+    timings: dict[str, float] = {}
+    dets, _ = perception.detect_stages(fr.image, POSE, timings=timings)
+    assert set(timings) == {"expected", "segment", "interpret"}
+    assert all(t >= 0 for t in timings.values())
+    dets_ref = ref.detect(fr.image, POSE)
+    assert len(dets) == len(dets_ref) == 2
+    for a, b in zip(dets, dets_ref, strict=True):
+        assert a.class_name == b.class_name and abs(a.confidence - b.confidence) < 1e-3
+        assert math.hypot(a.x - b.x, a.y - b.y) < 1e-3
+    with pytest.raises(ConfigError, match="method"):
+        Perception(OPEN, templates=perception.templates, method="fast")
+
+
+def test_detect_restores_opencv_threads(perception):
+    import cv2
+
+    prev = cv2.getNumThreads()
+    try:
+        cv2.setNumThreads(2)
+        fr = perception.render(POSE, [make_object("robot", POSE[0] + 3.0, POSE[1], 0.0)])
+        assert len(perception.detect(fr.image, POSE)) == 1
+        assert cv2.getNumThreads() == 2
+    finally:
+        cv2.setNumThreads(prev)

@@ -9,7 +9,9 @@ ground-plane distance (eq 2) and bearing, placed in the world frame with the rob
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -20,6 +22,11 @@ from acodwa_env.errors import ConfigError
 from acodwa_env.layouts.loaders import Layout
 from acodwa_env.perception.config import CameraConfig, LightingConfig, PipelineConfig, make_config
 from acodwa_env.perception.scene import CLASS_SIZES, CLASSES
+
+#: Implementations of the pipeline stages (see :class:`Perception`).
+METHODS: tuple[str, ...] = ("kernel", "reference")
+#: Upper bound of an interpretation's score (eq 8's cosine, plus float rounding).
+_SCORE_MAX = 1.0 + 1e-6
 
 #: Columns of one observation slot (see :func:`encode_detections`).
 OBS_COLUMNS: tuple[str, ...] = ("range", "bearing", *(f"is_{c}" for c in CLASSES), "valid")
@@ -58,9 +65,14 @@ class Perception:
         pipeline: :class:`PipelineConfig` or mapping (None: defaults).
         templates: a :class:`TemplateSet`; None builds one for this camera (about a second).
         shelf_height: shelf height, m.
+        method: ``"kernel"`` (default: the compiled stages of
+            :mod:`acodwa_env.perception.kernels`) or ``"reference"`` (the previous numpy
+            implementation of every stage that has a kernel, kept for comparison and the
+            benchmark's ratios). Both give the same detections up to float rounding.
 
     Raises:
-        ConfigError: on an invalid camera or pipeline configuration or an empty template set.
+        ConfigError: on an invalid camera or pipeline configuration, an empty template set or
+            an unknown ``method``.
     """
 
     def __init__(
@@ -71,14 +83,25 @@ class Perception:
         templates: object | None = None,
         *,
         shelf_height: float = 2.0,
+        method: str = "kernel",
     ) -> None:
         from acodwa_env.perception.render import Renderer
         from acodwa_env.perception.templates import TemplateSet, build_templates
 
+        if method not in METHODS:
+            raise ConfigError(f"method must be one of {METHODS}, got {method!r}")
+        #: ``"kernel"`` or ``"reference"`` (see the class docstring); may be changed later.
+        self.method = method
+        #: OpenCV threads while :meth:`detect` runs (the setting is restored afterwards);
+        #: None leaves OpenCV's setting alone. On 320 x 240 frames and 24 x 32 crops OpenCV's
+        #: thread pool costs CPU time without saving wall time (CLAHE: twice the CPU time).
+        self.cv2_threads: int | None = 1
         self.camera_config = make_config(CameraConfig, camera)
         self.pipeline_config = make_config(PipelineConfig, pipeline)
         if templates is None:
-            templates = build_templates(self.camera_config, pipeline_config=self.pipeline_config)
+            templates = build_templates(
+                self.camera_config, pipeline_config=self.pipeline_config, method=method
+            )
         if not isinstance(templates, TemplateSet):
             raise ConfigError(
                 f"templates must be a TemplateSet (build_templates(...)), got "
@@ -133,12 +156,8 @@ class Perception:
         hit = self._expected_cache.get(key)
         if hit is None:
             cfg = self.pipeline_config
-            exp = self.renderer.expected_view(key)
-            hit = (
-                exp,
-                self.renderer.expected_floor(key),
-                denoise(exp, cfg.median_ksize, cfg.mean_ksize),
-            )
+            exp, floor = self.renderer.expected(key, self.method)
+            hit = (exp, floor, denoise(exp, cfg.median_ksize, cfg.mean_ksize))
             if len(self._expected_cache) >= self.expected_cache_size:
                 self._expected_cache.pop(next(iter(self._expected_cache)))
             self._expected_cache[key] = hit
@@ -149,14 +168,37 @@ class Perception:
         self._expected_cache.clear()
         self.renderer._cache_key = None
 
-    def detect_stages(self, frame: NDArray[np.uint8], robot_pose: ArrayLike) -> tuple[list, Any]:
-        """Like :meth:`detect`, also returning the :class:`Segmentation` intermediates."""
-        from acodwa_env.perception.pipeline import check_frame, segment
+    def detect_stages(
+        self, frame: NDArray[np.uint8], robot_pose: ArrayLike,
+        timings: dict[str, float] | None = None,
+    ) -> tuple[list, Any]:  # fmt: skip
+        """Like :meth:`detect`, also returning the :class:`Segmentation` intermediates.
 
+        Args:
+            frame: (height, width) uint8 grey frame.
+            robot_pose: the robot's own pose (x, y, theta), world frame.
+            timings: if given, receives the CPU time (``time.process_time``, s) of each stage:
+                ``"expected"`` (the expected view, its floor mask and denoised copy; about 0
+                when cached), ``"segment"`` (eqs 3-7, shade removal, morphology, contours) and
+                ``"interpret"`` (eq 8 matching, splitting merged blobs, eq 2 positions).
+        """
+        with _cv2_threads(self.cv2_threads if self.method == "kernel" else None):
+            return self._detect_stages(frame, robot_pose, timings)
+
+    def _detect_stages(
+        self, frame: NDArray[np.uint8], robot_pose: ArrayLike, timings: dict[str, float] | None
+    ) -> tuple[list, Any]:
+        from acodwa_env.perception.pipeline import check_frame, segment, segment_reference
+
+        t0 = time.process_time()
         frame = check_frame(frame, self.camera_config.shape)
         expected, floor, bg = self.expected(robot_pose)
+        t1 = time.process_time()
         cfg = self.pipeline_config
-        seg = segment(frame, expected, cfg, floor, bg)
+        seg = (segment_reference if self.method == "reference" else segment)(
+            frame, expected, cfg, floor, bg
+        )
+        t2 = time.process_time()
         pose = np.asarray(robot_pose, dtype=np.float64).reshape(3)
         out: list[Detection] = []
         for blob in seg.blobs:
@@ -167,21 +209,40 @@ class Perception:
                 det = self._detection(pose, hyp)
                 if det is not None:
                     out.append(det)
-        return _suppress(out, cfg.nms_radius), seg
+        out = _suppress(out, cfg.nms_radius)
+        if timings is not None:
+            timings["expected"] = t1 - t0
+            timings["segment"] = t2 - t1
+            timings["interpret"] = time.process_time() - t2
+        return out, seg
 
     # ------------------------------------------------------------------ blob interpretation
-    def _hypothesis(
-        self, image: NDArray[np.uint8], blob: Any, occluded: bool, unmatched: bool = False
-    ) -> list[_Hyp]:
-        """``[hypothesis]`` if eq (8) accepts the blob (or ``unmatched``), else []."""
-        from acodwa_env.perception.templates import (
-            apparent_height,
-            contact_points,
-            edge_feature,
-            level_profile,
-        )
+    def _profile(self, blob: Any) -> Any:
+        """The blob's :class:`~acodwa_env.perception.templates.LevelProfile` (or None)."""
+        from acodwa_env.perception import templates as tp
 
-        prof = level_profile(blob, self.camera)
+        if self.method == "reference":
+            return tp.level_profile_reference(blob, self.camera)
+        return tp.level_profile(blob, self.camera)
+
+    def _hypothesis(
+        self, image: NDArray[np.uint8], blob: Any, occluded: bool, unmatched: bool = False,
+        prof: Any = None,
+    ) -> list[_Hyp]:  # fmt: skip
+        """``[hypothesis]`` if eq (8) accepts the blob (or ``unmatched``), else [].
+
+        ``prof``: the blob's level profile if already computed.
+        """
+        from acodwa_env.perception import templates as tp
+
+        if self.method == "reference":
+            edge_feature, contact_points = tp.edge_feature_reference, tp.contact_points_reference
+        else:
+            edge_feature, contact_points = tp.edge_feature, tp.contact_points
+        apparent_height = tp.apparent_height
+
+        if prof is None:
+            prof = self._profile(blob)
         if prof is None:
             return []
         feat = edge_feature(image, blob, self.camera, self.pipeline_config.clahe_clip, prof)
@@ -210,7 +271,8 @@ class Perception:
         Returns:
             The hypotheses and the score.
         """
-        whole = self._hypothesis(image, blob, occluded)
+        prof = self._profile(blob)
+        whole = self._hypothesis(image, blob, occluded, prof=prof)
         best, score = whole, (whole[0].zeta if whole else 0.0)
         if depth <= 0 or blob.area < 2 * self.pipeline_config.min_area:
             return best, score
@@ -220,9 +282,16 @@ class Perception:
         if whole and whole[0].zeta >= limit:
             return best, score
         pen = self.pipeline_config.split_penalty
-        for a, b, stacked in self._cuts(blob):
+        reference = self.method == "reference"
+        # (the reference recomputes the profile in _cuts, as the previous implementation did)
+        for a, b, stacked in self._cuts(blob, None if reference else prof):
             ha, sa = self._explain(image, a, depth - 1, occluded or stacked, False)
             if not ha:
+                continue
+            # no interpretation of b scores above 1 (zeta is a cosine, splits cost), so
+            # skip b when even that would not beat the best so far (exact pruning)
+            bound = (a.area * sa + b.area * _SCORE_MAX) / blob.area - pen * len(ha)
+            if not reference and bound <= score:
                 continue
             hb, sb = self._explain(image, b, depth - 1, occluded, False)
             if not hb:
@@ -232,16 +301,19 @@ class Perception:
                 best, score = ha + hb, s
         return best, score
 
-    def _cuts(self, blob: Any) -> list[tuple[Any, Any, bool]]:
+    def _cuts(self, blob: Any, prof: Any = None) -> list[tuple[Any, Any, bool]]:
         """``(part a, part b, stacked)`` from the strongest cut candidates.
 
         ``stacked``: a horizontal cut; ``a`` is then the upper part, whose base is hidden.
+        ``prof``: the blob's level profile if already computed.
         """
+        from acodwa_env.perception import kernels
         from acodwa_env.perception.pipeline import make_blob
-        from acodwa_env.perception.templates import level_profile
 
         cfg = self.pipeline_config
-        prof = level_profile(blob, self.camera)
+        reference = self.method == "reference"
+        if prof is None:
+            prof = self._profile(blob)
         if prof is None or prof.count.size < 3:
             return []
         hmax = float(prof.height.max())
@@ -263,10 +335,13 @@ class Perception:
         # horizontal cuts: the width of the rows jumps (stacked obstacles); the tilt keeps
         # image rows horizontal, so rows are cut in the image, widths measured in level columns
         if blob.h >= 8:
-            lo = np.full(blob.h, np.inf)
-            hi = np.full(blob.h, -np.inf)
-            np.minimum.at(lo, ys, prof.ul)
-            np.maximum.at(hi, ys, prof.ul)
+            if reference:
+                lo = np.full(blob.h, np.inf)
+                hi = np.full(blob.h, -np.inf)
+                np.minimum.at(lo, ys, prof.ul)
+                np.maximum.at(hi, ys, prof.ul)
+            else:
+                lo, hi = kernels.row_extent(ys, prof.ul, blob.h)
             width = hi - lo + 1.0
             r = np.arange(3, blob.h - 3)
             wa, wb = width[r - 3], width[r + 3]
@@ -275,15 +350,23 @@ class Perception:
             for k in _peaks(score, 0.4, cfg.split_max_cuts):
                 sides.append((ys < r[k], True))
         out = []
+        shape = self.camera_config.shape
         for side, stacked in sides:
             parts = []
-            for sel in (side, ~side):
-                m = np.zeros(blob.mask.shape, np.uint8)
-                m[ys[sel], xs[sel]] = 1
-                m = _largest_component(m)
-                if int(m.sum()) < cfg.min_area:
+            for keep in (True, False):
+                if reference:
+                    sel = side if keep else ~side
+                    m = np.zeros(blob.mask.shape, np.uint8)
+                    m[ys[sel], xs[sel]] = 1
+                    m = _largest_component(m)
+                    if int(m.sum()) < cfg.min_area:
+                        break
+                    parts.append(make_blob(m.astype(bool), blob.x, blob.y, shape))
+                    continue
+                part, x0, y0, area = kernels.largest_part(blob.mask, side, keep)
+                if area < cfg.min_area:
                     break
-                parts.append(make_blob(m.astype(bool), blob.x, blob.y, self.camera_config.shape))
+                parts.append(make_blob(part, blob.x + int(x0), blob.y + int(y0), shape))
             if len(parts) == 2:
                 out.append((parts[0], parts[1], stacked))
         return out
@@ -338,6 +421,22 @@ class Perception:
         """
         frame = self.render(robot_pose, objects, rng, lighting)
         return self.detect(frame.image, robot_pose)
+
+
+@contextmanager
+def _cv2_threads(n: int | None) -> Iterator[None]:
+    """Runs the block with ``cv2.setNumThreads(n)`` and restores the setting (None: as is)."""
+    if n is None:
+        yield
+        return
+    import cv2
+
+    prev = cv2.getNumThreads()
+    cv2.setNumThreads(n)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(prev)
 
 
 @dataclass(frozen=True)

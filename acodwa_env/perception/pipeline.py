@@ -22,6 +22,7 @@ features of eq (8) (see :mod:`acodwa_env.perception.templates`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -137,6 +138,40 @@ def fit_photometric(
 
     Least squares on ``log B = log k_c + gamma log f`` (plus quadratic terms in u, v when
     ``spatial``), over every ``stride``-th pixel that is neither dark nor saturated, iteratively
+    trimming residuals beyond 2.5 robust sigmas (obstacles and shadows are outliers). Compiled
+    (:func:`acodwa_env.perception.kernels.fit_photometric`); :func:`fit_photometric_reference`
+    is the numpy version (the same estimator up to float rounding).
+
+    Args:
+        frame: denoised uint8 frame.
+        background: denoised uint8 expected view.
+        stride: pixel subsampling.
+        spatial: let ``log k_c`` vary quadratically across the image (uneven lighting).
+        n_iter: trimming iterations.
+
+    Returns:
+        The fitted parameters (identity if too few usable pixels).
+    """
+    from acodwa_env.perception import kernels
+
+    ok, coef, sigma = kernels.fit_photometric(
+        np.ascontiguousarray(frame), np.ascontiguousarray(background), int(stride),
+        bool(spatial), int(n_iter), GAMMA_RANGE[0], GAMMA_RANGE[1],
+    )  # fmt: skip
+    if not ok:
+        return Photometric(0.0, (), 1.0, float(sigma))
+    quad = tuple(float(c) for c in coef[2:]) if spatial else ()
+    return Photometric(float(coef[0]), quad, float(coef[1]), float(sigma))
+
+
+def fit_photometric_reference(
+    frame: NDArray[np.uint8], background: NDArray[np.uint8], *, stride: int = 3,
+    spatial: bool = True, n_iter: int = 4,
+) -> Photometric:  # fmt: skip
+    """Numpy reference of :func:`fit_photometric` (the same fit, slower).
+
+    Least squares on ``log B = log k_c + gamma log f`` (plus quadratic terms in u, v when
+    ``spatial``), over every ``stride``-th pixel that is neither dark nor saturated, iteratively
     trimming residuals beyond 2.5 robust sigmas (obstacles and shadows are outliers).
 
     Args:
@@ -210,8 +245,14 @@ def equalize(img: NDArray[np.uint8], clip: float = 0.0) -> NDArray[np.uint8]:
     import cv2
 
     if clip > 0:
-        return cv2.createCLAHE(clipLimit=clip, tileGridSize=(8, 8)).apply(img)
+        clahe = _CLAHE.get(clip)
+        if clahe is None:
+            clahe = _CLAHE[clip] = cv2.createCLAHE(clipLimit=clip, tileGridSize=(8, 8))
+        return clahe.apply(img)
     return cv2.equalizeHist(img)
+
+
+_CLAHE: dict[float, Any] = {}  # one CLAHE object per clip limit (creating one costs more)
 
 
 def subtract_background(frame: NDArray, background: NDArray, delta: float) -> NDArray[np.uint8]:
@@ -386,6 +427,54 @@ def segment(
 ) -> Segmentation:  # fmt: skip
     """Runs eqs (3), (6), (7), shade removal and morphology on a frame.
 
+    The eq-(6) fit, the calibration with the eq-(7) difference and the shade removal are
+    compiled kernels (:func:`fit_photometric`,
+    :func:`acodwa_env.perception.kernels.calibrate_subtract`,
+    :func:`acodwa_env.perception.kernels.shade_remove`); :func:`segment_reference` is the
+    numpy version of the same stages (equal up to float rounding in the window statistics).
+
+    Args:
+        frame: uint8 camera frame.
+        expected: uint8 expected view of the static map from the same pose (eq 7's B).
+        cfg: pipeline parameters.
+        floor: where the expected view shows floor (shadows are only looked for there);
+            None: everywhere.
+        background: the denoised expected view if already computed (it depends on the pose
+            only); None denoises ``expected``.
+
+    Returns:
+        All intermediate results and the blobs.
+    """
+    from acodwa_env.perception import kernels
+
+    den = denoise(frame, cfg.median_ksize, cfg.mean_ksize)
+    bg = denoise(expected, cfg.median_ksize, cfg.mean_ksize) if background is None else background
+    photo = fit_photometric(den, bg, stride=cfg.fit_stride)
+    delta = max(cfg.delta, cfg.delta_sigmas * photo.sigma)
+    quad = np.zeros(5)
+    quad[: len(photo.quad)] = photo.quad
+    on_floor = np.ones(den.shape, dtype=bool) if floor is None else floor
+    cal, bg_eff, fg, cand, first, last = kernels.calibrate_subtract(
+        den, bg, photo.c0, quad, photo.gamma, delta, on_floor
+    )
+    if first >= 0:  # shade test only on the rows that hold candidates (plus the window)
+        r0, r1 = max(first - 4, 0), min(last + 5, fg.shape[0])
+        shade, kept = kernels.shade_remove(
+            cal, bg_eff, fg, cand, r0, r1, 5, cfg.shadow_ratio_min, cfg.shadow_ratio_max,
+            cfg.shadow_ncc, cfg.shadow_ratio_cv, cfg.shadow_grow,
+        )  # fmt: skip
+    else:
+        shade, kept = np.zeros(fg.shape, dtype=bool), fg
+    mask = clean_mask(kept, cfg.open_ksize, cfg.close_ksize, cfg.vclose_ksize)
+    return Segmentation(den, bg, photo, cal, fg, shade, mask, find_blobs(mask, cfg.min_area), delta)
+
+
+def segment_reference(
+    frame: NDArray[np.uint8], expected: NDArray[np.uint8], cfg: PipelineConfig,
+    floor: NDArray[np.bool_] | None = None, background: NDArray[np.uint8] | None = None,
+) -> Segmentation:  # fmt: skip
+    """Numpy reference of :func:`segment` (the previous implementation, for comparison).
+
     Args:
         frame: uint8 camera frame.
         expected: uint8 expected view of the static map from the same pose (eq 7's B).
@@ -400,7 +489,7 @@ def segment(
     """
     den = denoise(frame, cfg.median_ksize, cfg.mean_ksize)
     bg = denoise(expected, cfg.median_ksize, cfg.mean_ksize) if background is None else background
-    photo = fit_photometric(den, bg, stride=cfg.fit_stride)
+    photo = fit_photometric_reference(den, bg, stride=cfg.fit_stride)
     gain = photo.gain(den.shape)
     cal = gamma_correct(den, gain, photo.gamma)
     delta = max(cfg.delta, cfg.delta_sigmas * photo.sigma)

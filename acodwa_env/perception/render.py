@@ -17,18 +17,24 @@ Algorithm (fast and exact for vertical prisms):
    and Gaussian noise.
 
 The static part (shelves, walls) is cast once per pose and shared by the frame and the
-*expected view* (eq 7's background B), which is rendered under nominal lighting.
+*expected view* (eq 7's background B), which is rendered under nominal lighting. For the static
+boxes, steps 1-2 run as one compiled pass per column
+(:func:`acodwa_env.perception.kernels.static_level_view`, the default ``method="kernel"``); the
+numpy version (``method="reference"``) stays callable and gives the same level image (the tests
+compare them bit for bit).
 """
 
 from __future__ import annotations
 
 import math
+import typing
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from acodwa_env.layouts.loaders import Layout
+from acodwa_env.perception import kernels as kn
 from acodwa_env.perception import scene as sc
 from acodwa_env.perception.camera import PinholeCamera
 from acodwa_env.perception.config import CameraConfig, LightingConfig
@@ -69,12 +75,26 @@ class _Cast:
 
 @dataclass
 class _Static:
-    cast: _Cast
+    """The static map cast from one pose: level-view image, floor pixels and their points."""
+
+    cast: _Cast | None  # None: the z-buffer was not kept (expected view only)
     image: NDArray[np.float32]
-    rows: NDArray[np.intp]
-    cols: NDArray[np.intp]
-    fx: NDArray[np.float64]
-    fy: NDArray[np.float64]
+    floor: NDArray[np.uint8]
+    origin: tuple[float, float, float, float]  # camera x, y, cos and sin of the heading
+    renderer: Renderer
+    _pts: tuple[NDArray[np.intp], ...] | None = None
+
+    def floor_points(self) -> tuple[NDArray, ...]:
+        """Rows, columns and world (x, y) of the floor pixels (computed on first use)."""
+        if self._pts is None:
+            r = self.renderer
+            ox, oy, c, s = self.origin
+            rows, cols = np.nonzero(self.floor)
+            fwd = r.floor_fwd_of_row[rows]
+            fx = ox + fwd * (c + r.col_a[cols] * s)
+            fy = oy + fwd * (s - r.col_a[cols] * c)
+            self._pts = (rows, cols, fx, fy)
+        return self._pts
 
 
 class Renderer:
@@ -109,8 +129,12 @@ class Renderer:
         tex = tex_rng.normal(0.0, 1.0, (64, 64)).astype(np.float32)
         tex = cv2.resize(tex, (256, 256), interpolation=cv2.INTER_CUBIC)
         self._floor_tex = (0.09 * tex / tex.std()).astype(np.float32)
-        self._cache_key: tuple[float, float, float] | None = None
+        self._cache_key: tuple[tuple[float, float, float], str] | None = None
         self._cache: _Static | None = None
+        self._kernel_ok = bool(
+            (self.static.kind == sc.BOX).all()
+            and np.isin(self.static.material, (sc.SHELF, sc.WALL)).all()
+        )
 
     # ------------------------------------------------------------------ setup
     def _setup_virtual(self) -> None:
@@ -141,7 +165,13 @@ class Renderer:
         below = self.row_s < -1e-6
         self._floor_rows = np.flatnonzero(below)
         fwd = np.where(below, cam.H / np.maximum(-self.row_s, 1e-9), np.inf)
+        self.floor_fwd_of_row = fwd  # forward distance of the floor seen by each level row
         self._floor_fwd = fwd[self._floor_rows]  # forward distance of each floor row
+        # flat level-view index of the nearest level pixel of every camera pixel
+        self._near = (
+            np.clip(self._nmy, 0, self.hv - 1) * self.wv + np.clip(self._nmx, 0, self.wv - 1)
+        ).astype(np.int32)
+        self._wtab = kn.bilinear_table()
         gx, gy = np.meshgrid(np.arange(w) - 0.5 * (w - 1), np.arange(h) - 0.5 * (h - 1))
         self._grad_x, self._grad_y = (
             (gx / (0.5 * w)).astype(np.float32),
@@ -231,15 +261,59 @@ class Renderer:
         return _Cast(depth, label, top, t_in, nx, ny, fu, prims)
 
     # ------------------------------------------------------------------ shading
-    def _static_view(self, pose: tuple[float, float, float]) -> _Static:
-        """Static cast and its shaded linear image for ``pose`` (cached for the last pose)."""
-        if self._cache_key == pose and self._cache is not None:
-            return self._cache
-        cast = self._cast(pose, self.static)
-        img = np.full((self.hv, self.wv), 0.28, dtype=np.float32)  # ceiling
+    def _static_view(
+        self, pose: tuple[float, float, float], method: str = "kernel", full: bool = True
+    ) -> _Static:
+        """Static cast and its shaded linear image for ``pose`` (cached for the last pose).
+
+        Args:
+            pose: robot pose (x, y, theta).
+            method: ``"kernel"`` (compiled, the default) or ``"reference"`` (numpy: the
+                general ``_cast`` and per-pixel shading); both give the same level image.
+            full: also keep the per-pixel z-buffer (``cast``), which a frame with dynamic
+                objects needs; the expected view does not.
+        """
+        if method not in ("kernel", "reference"):
+            raise ValueError(f"method must be 'kernel' or 'reference', got {method!r}")
+        key = (pose, method)
+        st = self._cache
+        if self._cache_key == key and st is not None and (st.cast is not None or not full):
+            return st
+        if method == "kernel" and self._kernel_ok:
+            st = self._static_view_kernel(pose, full)
+        else:
+            st = self._static_view_reference(pose)
+        self._cache = st
+        self._cache_key = key
+        return st
+
+    def _origin(self, pose: tuple[float, float, float]) -> tuple[float, float, float, float]:
         x, y, th = pose
         c, s = math.cos(th), math.sin(th)
-        ox, oy = x + c * self.config.mount_forward, y + s * self.config.mount_forward
+        return x + c * self.config.mount_forward, y + s * self.config.mount_forward, c, s
+
+    def _static_view_kernel(self, pose: tuple[float, float, float], full: bool) -> _Static:
+        """The static view from the compiled column pass (:func:`kernels.static_level_view`)."""
+        import cv2
+
+        ox, oy, c, s = self._origin(pose)
+        p = self.static
+        lx, ly, lz = (float(v) for v in self.ceiling_light)
+        img, floor, depth, label, top, t_in, nx, ny, fu = kn.static_level_view(
+            ox, oy, c, s, self.col_a, self.row_s, self.camera.H, self.fv, self.cyv, _FAR,
+            p.cx, p.cy, p.cos, p.sin, p.hx, p.hy, p.z0, p.z1, p.material,
+            self._floor_tex, lx, ly, lz, full,
+        )  # fmt: skip
+        # the kernel writes (column, row) arrays: the views below are their transposes, the
+        # image is transposed row-major for the warp
+        cast = _Cast(depth.T, label.T, top.T, t_in, nx, ny, fu, p) if full else None
+        return _Static(cast, cv2.transpose(img), floor.T, (ox, oy, c, s), self)
+
+    def _static_view_reference(self, pose: tuple[float, float, float]) -> _Static:
+        """The static view with numpy: :meth:`_cast`, then floor texture and hit shading."""
+        cast = self._cast(pose, self.static)
+        img = np.full((self.hv, self.wv), 0.28, dtype=np.float32)  # ceiling
+        ox, oy, c, s = self._origin(pose)
         r_idx, c_idx = np.nonzero(cast.label[self._floor_rows] < 0)
         fwd = self._floor_fwd[r_idx]
         fx = ox + fwd * (c + self.col_a[c_idx] * s)
@@ -252,9 +326,9 @@ class Renderer:
         img[rows, c_idx] = np.where(seam, val - 0.17, val)
         hit = cast.label >= 0
         img[hit] = self._shade_hits(cast, hit)
-        self._cache = _Static(cast, img, rows, c_idx, fx, fy)
-        self._cache_key = pose
-        return self._cache
+        floor = np.zeros((self.hv, self.wv), dtype=np.uint8)
+        floor[rows, c_idx] = 1
+        return _Static(cast, img, floor, (ox, oy, c, s), self, (rows, c_idx, fx, fy))
 
     def _shade_hits(self, cast: _Cast, hit: NDArray[np.bool_]) -> NDArray[np.float32]:
         """Lambert-shaded albedo of the prism pixels selected by ``hit``."""
@@ -286,17 +360,53 @@ class Renderer:
             out = cv2.GaussianBlur(out, (0, 0), self.config.blur_sigma)
         return out.astype(np.float32)
 
-    def expected_floor(self, pose: ArrayLike) -> NDArray[np.bool_]:
-        """Where the expected view from ``pose`` shows the floor (the map is known)."""
-        st = self._static_view(_pose_key(pose))
-        floor = np.zeros((self.hv, self.wv), dtype=bool)
-        floor[st.rows, st.cols] = True
-        return floor[np.clip(self._nmy, 0, self.hv - 1), np.clip(self._nmx, 0, self.wv - 1)]
+    def expected(
+        self, pose: ArrayLike, method: str = "kernel"
+    ) -> tuple[NDArray[np.uint8], NDArray[np.bool_]]:
+        """The expected view from ``pose`` (eq 7's B) and where it shows the floor.
 
-    def expected_view(self, pose: ArrayLike) -> NDArray[np.uint8]:
-        """The static map seen from ``pose`` under nominal lighting, noise free (eq 7's B)."""
-        st = self._static_view(_pose_key(pose))
-        return np.clip(np.rint(self._finish(st.image, _NOMINAL)), 0, 255).astype(np.uint8)
+        The static map under nominal lighting, noise free: the robot knows the floor plan and
+        its pose. With ``method="kernel"`` the level view is cast and shaded by
+        :func:`kernels.static_level_view` and warped into the camera by
+        :func:`kernels.warp_expected` (bit-exact with ``cv2.remap``), then blurred like a
+        frame; ``"reference"`` is the numpy cast and shading with ``cv2.remap``. Both give
+        the same images.
+
+        Args:
+            pose: robot pose (x, y, theta).
+            method: ``"kernel"`` or ``"reference"``.
+
+        Returns:
+            ``(view, floor)``: (h, w) uint8 and (h, w) bool.
+        """
+        import cv2
+
+        st = self._static_view(_pose_key(pose), method, full=False)
+        # the numpy path: the reference, or a static scene the kernel does not draw
+        if method == "reference" or not st.floor.flags.f_contiguous:
+            view = np.clip(np.rint(self._finish(st.image, _NOMINAL)), 0, 255).astype(np.uint8)
+            rows, cols, _, _ = st.floor_points()
+            level = np.zeros((self.hv, self.wv), dtype=bool)
+            level[rows, cols] = True
+            iy, ix = np.clip(self._nmy, 0, self.hv - 1), np.clip(self._nmx, 0, self.wv - 1)
+            return view, level[iy, ix]
+        lin, floor = kn.warp_expected(
+            st.image, cv2.transpose(st.floor.T), self._map1, self._map2, self._wtab, self._near
+        )
+        if self.config.blur_sigma > 0:
+            lin = cv2.GaussianBlur(lin, (0, 0), self.config.blur_sigma)
+        return cv2.convertScaleAbs(lin), floor  # rounds half to even, saturates: np.rint + clip
+
+    def expected_floor(self, pose: ArrayLike, method: str = "kernel") -> NDArray[np.bool_]:
+        """Where the expected view from ``pose`` shows the floor (the map is known)."""
+        return self.expected(pose, method)[1]
+
+    def expected_view(self, pose: ArrayLike, method: str = "kernel") -> NDArray[np.uint8]:
+        """The static map seen from ``pose`` under nominal lighting, noise free (eq 7's B).
+
+        See :meth:`expected` (which also returns the floor mask).
+        """
+        return self.expected(pose, method)[0]
 
     def render(
         self,
@@ -306,6 +416,7 @@ class Renderer:
         lighting: LightingConfig | None = None,
         rng: np.random.Generator | None = None,
         with_expected: bool = True,
+        method: str = "kernel",
     ) -> RenderedFrame:
         """Renders the camera frame of a robot at ``pose`` with dynamic ``objects``.
 
@@ -316,6 +427,8 @@ class Renderer:
             lighting: lighting of this frame (default: nominal with shadows).
             rng: generator for the sensor noise (None: no noise).
             with_expected: also render the expected view (else it is an empty array).
+            method: how the static map is cast and shaded, ``"kernel"`` or ``"reference"``
+                (see :meth:`_static_view`; the same image).
 
         Returns:
             The frame, the expected view and the per-pixel object ground truth.
@@ -323,18 +436,20 @@ class Renderer:
         key = _pose_key(pose)
         light = lighting or LightingConfig()
         objs = sc.as_object_array(objects)
-        st = self._static_view(key)
-        expected = self.expected_view(key) if with_expected else np.zeros((0, 0), np.uint8)
-        lin, label, obj_of = st.image, st.cast.label, st.cast.prims.obj
+        st = self._static_view(key, method, full=True)
+        cast = typing.cast(_Cast, st.cast)  # full=True keeps the z-buffer
+        expected = self.expected_view(key, method) if with_expected else np.zeros((0, 0), np.uint8)
+        lin, label, obj_of = st.image, cast.label, cast.prims.obj
         if objs.shape[0]:
             dyn = self._cast(key, sc.object_primitives(objs))
-            closer = dyn.depth < st.cast.depth
+            closer = dyn.depth < cast.depth
             lin = lin.copy()
             if light.shadows and light.shadow_strength > 0:
-                shadow = in_shadows(st.fx, st.fy, objs, light)
-                lin[st.rows, st.cols] *= 1.0 - light.shadow_strength * shadow
+                rows, cols, fx, fy = st.floor_points()
+                shadow = in_shadows(fx, fy, objs, light)
+                lin[rows, cols] *= 1.0 - light.shadow_strength * shadow
             lin[closer] = self._shade_hits(dyn, closer)
-            label = np.where(closer, dyn.label + st.cast.prims.n, label)
+            label = np.where(closer, dyn.label + cast.prims.n, label)
             obj_of = np.concatenate([obj_of, dyn.prims.obj])
         img = self._finish(lin, light)
         if rng is not None and self.config.noise_std > 0:

@@ -133,7 +133,23 @@ class LevelProfile:
 
 
 def level_profile(blob: Blob, camera: PinholeCamera) -> LevelProfile | None:
-    """The :class:`LevelProfile` of a blob (None for an empty blob)."""
+    """The :class:`LevelProfile` of a blob (None for an empty blob).
+
+    Compiled (:func:`acodwa_env.perception.kernels.level_profile`); the same arrays as
+    :func:`level_profile_reference`.
+    """
+    from acodwa_env.perception import kernels
+
+    ul, v_low, v_high, col0, bottom, top, count = kernels.level_profile(
+        blob.mask, blob.x, blob.y, camera.image_to_level
+    )
+    if count.size == 0:
+        return None
+    return LevelProfile(ul, v_low, v_high, int(col0), bottom, top, count)
+
+
+def level_profile_reference(blob: Blob, camera: PinholeCamera) -> LevelProfile | None:
+    """Numpy reference of :func:`level_profile` (the same arrays)."""
     ys, xs = np.nonzero(blob.mask)
     if xs.size == 0:
         return None
@@ -179,6 +195,22 @@ def contact_points(
     nearer, and the leaning outline of a tall obstacle is not a floor contact). Each contact is
     mapped back to the tilted image and placed on the floor with eq (2).
     """
+    from acodwa_env.perception import kernels
+
+    prof = profile if profile is not None else level_profile(blob, camera)
+    if prof is None:
+        return np.zeros((0, 2))
+    return kernels.contact_points(
+        prof.col0, prof.bottom, prof.top, camera.level_to_image, camera.cx, camera.cy,
+        camera.f, camera.H, math.tan(camera.alpha), math.cos(camera.alpha),
+        math.sin(camera.alpha), camera.config.mount_forward,
+    )  # fmt: skip
+
+
+def contact_points_reference(
+    blob: Blob, camera: PinholeCamera, profile: LevelProfile | None = None
+) -> NDArray[np.float64]:
+    """Numpy reference of :func:`contact_points` (the same points)."""
     prof = profile if profile is not None else level_profile(blob, camera)
     if prof is None:
         return np.zeros((0, 2))
@@ -195,7 +227,10 @@ def edge_feature(
     """The edge feature ``tau_T`` of a blob (see the module docstring), or None.
 
     The metric window is an upright rectangle of the level view (so obstacles do not lean),
-    sampled from the tilted frame with one perspective warp.
+    sampled from the tilted frame with one perspective warp; the masking and the two
+    gradient-orientation histograms are one compiled pass
+    (:func:`acodwa_env.perception.kernels.edge_hog`; :func:`edge_feature_reference` is the
+    numpy version, equal up to float rounding at bin boundaries).
 
     Args:
         image: denoised uint8 frame.
@@ -208,6 +243,8 @@ def edge_feature(
         A unit-norm float32 vector, or None if the blob has no ground contact below the horizon.
     """
     import cv2
+
+    from acodwa_env.perception import kernels
 
     prof = profile if profile is not None else level_profile(blob, camera)
     if prof is None:
@@ -235,8 +272,46 @@ def edge_feature(
     if k > 1:
         crop = cv2.resize(crop, PATCH, interpolation=cv2.INTER_AREA)
         mcrop = cv2.resize(mcrop, PATCH, interpolation=cv2.INTER_AREA)
+    return kernels.edge_hog(equalize(crop, clahe_clip), mcrop, N_BINS, CELL)
+
+
+def edge_feature_reference(
+    image: NDArray[np.uint8], blob: Blob, camera: PinholeCamera, clahe_clip: float = 2.0,
+    profile: LevelProfile | None = None,
+) -> NDArray[np.float32] | None:  # fmt: skip
+    """Numpy reference of :func:`edge_feature` (the previous implementation)."""
+    import cv2
+
+    prof = profile if profile is not None else level_profile_reference(blob, camera)
+    if prof is None:
+        return None
+    cols = prof.contact_columns()
+    v_b = float(np.max(prof.bottom[cols]))
+    if v_b <= camera.cy + 1e-6:
+        return None
+    scale = (v_b - camera.cy) / camera.H  # level-view pixels per metre at the contact depth
+    w_px, h_px = WINDOW_M[0] * scale, WINDOW_M[1] * scale
+    cu = prof.col0 + 0.5 * prof.count.size
+    top = v_b + 0.05 * scale - h_px
+    k = int(min(max(round(w_px / PATCH[0]), 1), 4))  # supersampling before INTER_AREA
+    pw, ph = PATCH[0] * k, PATCH[1] * k
+    # patch pixel -> level view -> tilted image
+    a = np.array([[w_px / pw, 0.0, cu - 0.5 * w_px], [0.0, h_px / ph, top], [0.0, 0.0, 1.0]])
+    m_img = camera.level_to_image @ a
+    flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+    crop = cv2.warpPerspective(image, m_img, (pw, ph), flags=flags, borderMode=cv2.BORDER_REPLICATE)
+    shift = np.array([[1.0, 0.0, -blob.x], [0.0, 1.0, -blob.y], [0.0, 0.0, 1.0]])
+    mcrop = cv2.warpPerspective(
+        blob.mask.astype(np.uint8) * 255, shift @ m_img, (pw, ph), flags=flags,
+        borderMode=cv2.BORDER_CONSTANT, borderValue=0,
+    )  # fmt: skip
+    if k > 1:
+        crop = cv2.resize(crop, PATCH, interpolation=cv2.INTER_AREA)
+        mcrop = cv2.resize(mcrop, PATCH, interpolation=cv2.INTER_AREA)
     m = mcrop.astype(np.float32) * np.float32(1.0 / 255.0)
-    eq = equalize(crop, clahe_clip).astype(np.float32)
+    # a new CLAHE object per call, as the previous implementation (equalize caches one)
+    eq = cv2.createCLAHE(clipLimit=clahe_clip, tileGridSize=(8, 8)).apply(crop)
+    eq = eq.astype(np.float32)
     inside = m > 0.5
     fill = float(eq[inside].mean()) if inside.any() else 128.0
     img = np.where(inside, eq, np.float32(fill))
@@ -244,6 +319,7 @@ def edge_feature(
 
 
 def _hog(img: NDArray[np.float32]) -> NDArray[np.float32]:
+    """Numpy reference of the gradient-orientation histogram of ``kernels.edge_hog``."""
     import cv2
 
     gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3)
@@ -267,6 +343,7 @@ def build_templates(
     pipeline_config: object | None = None,
     ranges: tuple[float, ...] = (2.0, 2.8, 3.8, 5.0, 6.5, 8.0),
     n_headings: int = 8,
+    method: str = "kernel",
 ) -> TemplateSet:
     """Renders every class on an open floor and collects templates ``tau_B(i)`` (eq 8).
 
@@ -275,6 +352,8 @@ def build_templates(
         pipeline_config: pipeline parameters (:class:`PipelineConfig` or mapping).
         ranges: object distances from the robot, m.
         n_headings: object headings per range (evenly spaced over a half turn).
+        method: ``"kernel"`` (compiled stages) or ``"reference"`` (numpy), as in
+            :class:`~acodwa_env.perception.detection.Perception`.
 
     Returns:
         The template set, with contact-to-centre offsets calibrated on the same renders.
@@ -286,10 +365,15 @@ def build_templates(
         PipelineConfig,
         make_config,
     )
-    from acodwa_env.perception.pipeline import segment
+    from acodwa_env.perception.pipeline import segment, segment_reference
     from acodwa_env.perception.render import Renderer
     from acodwa_env.perception.scene import CLASSES, make_object
 
+    reference = method == "reference"
+    seg_fn = segment_reference if reference else segment
+    prof_fn = level_profile_reference if reference else level_profile
+    feat_fn = edge_feature_reference if reference else edge_feature
+    contact_fn = contact_points_reference if reference else contact_points
     cam_cfg = make_config(CameraConfig, camera_config)  # type: ignore[arg-type]
     pcfg = make_config(PipelineConfig, pipeline_config)  # type: ignore[arg-type]
     clean = cam_cfg.model_copy(update={"noise_std": 0.0})
@@ -307,16 +391,16 @@ def build_templates(
             for k in range(n_headings):
                 th = math.pi * k / n_headings
                 obj = make_object(name, pose[0] + r, pose[1], th)
-                fr = renderer.render(pose, [obj], lighting=light)
-                seg = segment(fr.image, fr.expected, pcfg)
+                fr = renderer.render(pose, [obj], lighting=light, method=method)
+                seg = seg_fn(fr.image, fr.expected, pcfg)
                 if not seg.blobs:
                     continue
                 blob = max(seg.blobs, key=lambda b: b.area)
-                prof = level_profile(blob, camera)
+                prof = prof_fn(blob, camera)
                 if prof is None:
                     continue
-                f = edge_feature(seg.denoised, blob, camera, pcfg.clahe_clip, prof)
-                pts = contact_points(blob, camera, prof)
+                f = feat_fn(seg.denoised, blob, camera, pcfg.clahe_clip, prof)
+                pts = contact_fn(blob, camera, prof)
                 if f is None or pts.size == 0:
                     continue
                 heights[ci].append(apparent_height(prof, camera))
