@@ -242,11 +242,26 @@ def edge_feature(
     Returns:
         A unit-norm float32 vector, or None if the blob has no ground contact below the horizon.
     """
-    import cv2
-
     from acodwa_env.perception import kernels
 
     prof = profile if profile is not None else level_profile(blob, camera)
+    crops = _patch_crops(image, blob, camera, prof)
+    if crops is None:
+        return None
+    crop, mcrop = crops
+    return kernels.edge_hog(equalize(crop, clahe_clip), mcrop, N_BINS, CELL)
+
+
+def _patch_crops(
+    image: NDArray[np.uint8], blob: Blob, camera: PinholeCamera, prof: LevelProfile | None
+) -> tuple[NDArray[np.uint8], NDArray[np.uint8]] | None:
+    """The blob's image and mask patches, PATCH pixels over WINDOW_M metres at its contact depth.
+
+    Returns:
+        ``(crop, mask_crop)`` as uint8 arrays, or None without a ground contact below the horizon.
+    """
+    import cv2
+
     if prof is None:
         return None
     cols = prof.contact_columns()
@@ -272,7 +287,7 @@ def edge_feature(
     if k > 1:
         crop = cv2.resize(crop, PATCH, interpolation=cv2.INTER_AREA)
         mcrop = cv2.resize(mcrop, PATCH, interpolation=cv2.INTER_AREA)
-    return kernels.edge_hog(equalize(crop, clahe_clip), mcrop, N_BINS, CELL)
+    return crop, mcrop
 
 
 def edge_feature_reference(
@@ -283,31 +298,10 @@ def edge_feature_reference(
     import cv2
 
     prof = profile if profile is not None else level_profile_reference(blob, camera)
-    if prof is None:
+    crops = _patch_crops(image, blob, camera, prof)
+    if crops is None:
         return None
-    cols = prof.contact_columns()
-    v_b = float(np.max(prof.bottom[cols]))
-    if v_b <= camera.cy + 1e-6:
-        return None
-    scale = (v_b - camera.cy) / camera.H  # level-view pixels per metre at the contact depth
-    w_px, h_px = WINDOW_M[0] * scale, WINDOW_M[1] * scale
-    cu = prof.col0 + 0.5 * prof.count.size
-    top = v_b + 0.05 * scale - h_px
-    k = int(min(max(round(w_px / PATCH[0]), 1), 4))  # supersampling before INTER_AREA
-    pw, ph = PATCH[0] * k, PATCH[1] * k
-    # patch pixel -> level view -> tilted image
-    a = np.array([[w_px / pw, 0.0, cu - 0.5 * w_px], [0.0, h_px / ph, top], [0.0, 0.0, 1.0]])
-    m_img = camera.level_to_image @ a
-    flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
-    crop = cv2.warpPerspective(image, m_img, (pw, ph), flags=flags, borderMode=cv2.BORDER_REPLICATE)
-    shift = np.array([[1.0, 0.0, -blob.x], [0.0, 1.0, -blob.y], [0.0, 0.0, 1.0]])
-    mcrop = cv2.warpPerspective(
-        blob.mask.astype(np.uint8) * 255, shift @ m_img, (pw, ph), flags=flags,
-        borderMode=cv2.BORDER_CONSTANT, borderValue=0,
-    )  # fmt: skip
-    if k > 1:
-        crop = cv2.resize(crop, PATCH, interpolation=cv2.INTER_AREA)
-        mcrop = cv2.resize(mcrop, PATCH, interpolation=cv2.INTER_AREA)
+    crop, mcrop = crops
     m = mcrop.astype(np.float32) * np.float32(1.0 / 255.0)
     # a new CLAHE object per call, as the previous implementation (equalize caches one)
     eq = cv2.createCLAHE(clipLimit=clahe_clip, tileGridSize=(8, 8)).apply(crop)

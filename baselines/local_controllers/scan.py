@@ -264,26 +264,29 @@ def cluster_obstacles(
         gi = np.asarray(g)
         d = float(scan.ranges[ray])
         bearing = float(wrapped[ray])
-        static = bool(stat[k])
-        if (
-            merge_same_block
-            and obstacles
-            and obstacles[-1].static
-            and static
-            and obstacles[-1].identity == ident
-            and ident[0] == "shelf"
-        ):
-            prev = obstacles.pop()
-            merged = np.concatenate([prev.rays, order[gi]])
-            if prev.distance <= d:
-                obstacles.append(
-                    Obstacle(prev.distance, prev.bearing, prev.point, True, ident, merged)
-                )
-                continue
-            obstacles.append(Obstacle(d, bearing, p, True, ident, merged))
-            continue
-        obstacles.append(Obstacle(d, bearing, p, static, ident, order[gi]))
+        _append(obstacles, Obstacle(d, bearing, p, bool(stat[k]), ident, order[gi]),
+                merge_same_block)  # fmt: skip
     return obstacles
+
+
+def _append(obstacles: list[Obstacle], new: Obstacle, merge_same_block: bool) -> None:
+    """Appends ``new``, or merges it into the previous cluster of the same shelf block."""
+    prev = obstacles[-1] if obstacles else None
+    if (
+        merge_same_block
+        and prev is not None
+        and prev.static
+        and new.static
+        and prev.identity == new.identity
+        and new.identity[0] == "shelf"
+    ):
+        obstacles.pop()
+        rays = np.concatenate([prev.rays, new.rays])
+        near = prev if prev.distance <= new.distance else new
+        merged = Obstacle(near.distance, near.bearing, near.point, True, new.identity, rays)
+        obstacles.append(merged)
+        return
+    obstacles.append(new)
 
 
 @njit(cache=True)
@@ -428,26 +431,8 @@ def _cluster_numba(
             ident = ("shelf", int(ia[g]))
         else:
             ident = _identity(p, th + bearing, True, grid, q)
-        static = bool(stat[k])
-        rays = order[gi]
-        if (
-            merge_same_block
-            and obstacles
-            and obstacles[-1].static
-            and static
-            and obstacles[-1].identity == ident
-            and ident[0] == "shelf"
-        ):
-            prev = obstacles.pop()
-            merged = np.concatenate([prev.rays, rays])
-            if prev.distance <= d:
-                obstacles.append(
-                    Obstacle(prev.distance, prev.bearing, prev.point, True, ident, merged)
-                )
-                continue
-            obstacles.append(Obstacle(d, bearing, p, True, ident, merged))
-            continue
-        obstacles.append(Obstacle(d, bearing, p, static, ident, rays))
+        _append(obstacles, Obstacle(d, bearing, p, bool(stat[k]), ident, order[gi]),
+                merge_same_block)  # fmt: skip
     return obstacles
 
 
