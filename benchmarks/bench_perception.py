@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-from acodwa_env.layouts import load_layout, parse_ascii
+from acodwa_env.layouts import Layout, load_layout, parse_ascii
 from acodwa_env.perception import CLASSES, LightingConfig, Perception, make_object
 from acodwa_env.perception.render import Renderer
 
@@ -176,15 +176,8 @@ def _time_frame(perc: Perception, fr, pose, objs, score: _Score) -> None:
     score.add(dets, objs, pose)
 
 
-def run_level(
-    level: str, n_frames: int, seed: int, reference: bool = True
-) -> tuple[dict[str, float], dict[str, float] | None]:
-    """Accuracy and timings of a level: ``(kernel, reference or None)``."""
-    _, _, _, _, noise, blur = LEVELS[level]
-    layout = load_layout("paper_30x30")
-    cam = {"noise_std": noise, "blur_sigma": blur}
-    perc = Perception(layout, cam)
-    ref = Perception(layout, cam, method="reference") if reference else None
+def _frames(perc: Perception, layout: Layout, level: str, n_frames: int, seed: int) -> list:
+    """``(pose, objects, rendered frame)`` of up to ``n_frames`` sampled views at ``level``."""
     w, h = layout.grid.width, layout.grid.height
     free = parse_ascii("\n".join(["." * w] * h), name="open", resolution=layout.grid.resolution)
     open_view = Renderer(free, perc.camera_config, walls=False)
@@ -196,6 +189,19 @@ def run_level(
             continue
         pose, objs = sample
         frames.append((pose, objs, perc.render(pose, objs, rng, sample_lighting(level, rng))))
+    return frames
+
+
+def run_level(
+    level: str, n_frames: int, seed: int, reference: bool = True
+) -> tuple[dict[str, float], dict[str, float] | None]:
+    """Accuracy and timings of a level: ``(kernel, reference or None)``."""
+    _, _, _, _, noise, blur = LEVELS[level]
+    layout = load_layout("paper_30x30")
+    cam = {"noise_std": noise, "blur_sigma": blur}
+    perc = Perception(layout, cam)
+    ref = Perception(layout, cam, method="reference") if reference else None
+    frames = _frames(perc, layout, level, n_frames, seed)
     n_true = sum(len(objs) for _, objs, _ in frames)
     # each implementation times all frames in turn (not interleaved: the other's working set
     # would sit in the caches); compiled kernels are loaded before timing
@@ -229,17 +235,8 @@ def stage_ratios(n_frames: int, seed: int) -> None:
     perc = Perception(layout, cam)
     ref = Perception(layout, cam, templates=perc.templates, method="reference")
     r, cfg, camera = perc.renderer, perc.pipeline_config, perc.camera
-    w, h = layout.grid.width, layout.grid.height
-    free = parse_ascii("\n".join(["." * w] * h), name="open", resolution=layout.grid.resolution)
-    open_view = Renderer(free, perc.camera_config, walls=False)
-    rng = np.random.default_rng(seed)
     data = []
-    for _ in range(n_frames):
-        sample = sample_frame(perc, open_view, rng)
-        if sample is None:
-            continue
-        pose, objs = sample
-        fr = perc.render(pose, objs, rng, sample_lighting("nominal", rng))
+    for pose, _, fr in _frames(perc, layout, "nominal", n_frames, seed):
         exp, floor, bg = perc.expected(pose)
         seg = pl.segment(fr.image, exp, cfg, floor, bg)
         data.append((pose, fr.image, exp, floor, bg, pl.denoise(fr.image), seg))

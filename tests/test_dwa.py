@@ -374,12 +374,12 @@ def test_rotation_in_place_avoids_sweeping_into_a_dynamic_obstacle():
     # the target is on the left; a robot beside the front-left corner: turn right instead
     scan = scan_for(ctx, pose, circles=[(5.2, 5.6, 0.2)])
     r = d.evaluate(pose, np.zeros(1), np.zeros(1), scan)
-    dec = d._escape(pose, 0.0, (5.0, 9.0), r, d.weights, 0, scan, None)
+    dec = d._escape(pose, 0.0, (5.0, 9.0), r, d.weights, 0, scan)
     assert dec.recovery == "rotate" and dec.w < 0
     # a robot beside each front corner: a standing robot (yield_probability 0) waits
     d.reset(ctx)
     scan = scan_for(ctx, pose, circles=[(5.2, 5.6, 0.2), (5.2, 4.4, 0.2)])
-    dec = d._escape(pose, 0.0, (5.0, 9.0), r, d.weights, 0, scan, None)
+    dec = d._escape(pose, 0.0, (5.0, 9.0), r, d.weights, 0, scan)
     assert dec.recovery == "wait" and dec.v == 0.0 and dec.w == 0.0
 
 
@@ -415,7 +415,7 @@ def test_stall_turn_beside_a_shelf_corner_turns_the_free_way_until_it_faces_the_
     scan = scan_for(ctx, pose)
     r = d.evaluate(pose, np.zeros(1), np.zeros(1), scan)
     assert d._turn_clear(pose, np.array([0.3, -0.3]), scan).tolist() == [False, True]
-    dec = d._escape(pose, 0.0, (5.0, 9.0), r, d.weights, 0, scan, None)
+    dec = d._escape(pose, 0.0, (5.0, 9.0), r, d.weights, 0, scan)
     assert dec.recovery == "rotate" and dec.w < 0  # the free way
     # in open space the escape turn is committed: one direction until it faces the target
     ctx = open_context()
@@ -426,7 +426,7 @@ def test_stall_turn_beside_a_shelf_corner_turns_the_free_way_until_it_faces_the_
     turns = []
     for _ in range(80):
         scan = scan_for(ctx, (x, y, th))
-        dec = d._escape((x, y, th), w_c, target, r, d.weights, 0, scan, None)
+        dec = d._escape((x, y, th), w_c, target, r, d.weights, 0, scan)
         if dec is None:
             break
         turns.append(dec.w)
@@ -466,7 +466,7 @@ def test_boxed_in_robots_draw_who_yields_and_force_a_turn_after_repeated_standof
         d.rng = np.random.default_rng(seed)
         scan = scan_for(ctx, pose, circles=boxed)
         r = d.evaluate(pose, np.zeros(1), np.zeros(1), scan)
-        d._escape(pose, 0.0, (5.0, 9.0), r, d.weights, 0, scan, None)
+        d._escape(pose, 0.0, (5.0, 9.0), r, d.weights, 0, scan)
         modes.add(d._mode)
     assert modes == {"yield", "stand"}
     d = DynamicWindowController(dynamic_ttc=1.5, yield_probability=0.0, force_after=2)

@@ -168,21 +168,10 @@ def fit_photometric_reference(
     frame: NDArray[np.uint8], background: NDArray[np.uint8], *, stride: int = 3,
     spatial: bool = True, n_iter: int = 4,
 ) -> Photometric:  # fmt: skip
-    """Numpy reference of :func:`fit_photometric` (the same fit, slower).
+    """Numpy reference of :func:`fit_photometric` (the same eq-6 fit, slower).
 
-    Least squares on ``log B = log k_c + gamma log f`` (plus quadratic terms in u, v when
-    ``spatial``), over every ``stride``-th pixel that is neither dark nor saturated, iteratively
-    trimming residuals beyond 2.5 robust sigmas (obstacles and shadows are outliers).
-
-    Args:
-        frame: denoised uint8 frame.
-        background: denoised uint8 expected view.
-        stride: pixel subsampling.
-        spatial: let ``log k_c`` vary quadratically across the image (uneven lighting).
-        n_iter: trimming iterations.
-
-    Returns:
-        The fitted parameters (identity if too few usable pixels).
+    Takes the same arguments and returns the same :class:`Photometric` as
+    :func:`fit_photometric`.
     """
     f = frame[::stride, ::stride].astype(np.float32)
     b = background[::stride, ::stride].astype(np.float32)
@@ -475,17 +464,7 @@ def segment_reference(
 ) -> Segmentation:  # fmt: skip
     """Numpy reference of :func:`segment` (the previous implementation, for comparison).
 
-    Args:
-        frame: uint8 camera frame.
-        expected: uint8 expected view of the static map from the same pose (eq 7's B).
-        cfg: pipeline parameters.
-        floor: where the expected view shows floor (shadows are only looked for there);
-            None: everywhere.
-        background: the denoised expected view if already computed (it depends on the pose
-            only); None denoises ``expected``.
-
-    Returns:
-        All intermediate results and the blobs.
+    Takes the same arguments and returns the same :class:`Segmentation` as :func:`segment`.
     """
     den = denoise(frame, cfg.median_ksize, cfg.mean_ksize)
     bg = denoise(expected, cfg.median_ksize, cfg.mean_ksize) if background is None else background

@@ -396,7 +396,7 @@ class DynamicWindowController:
         stopped = abs(v_c) < 0.05 and abs(w_c) < 0.1 and (vb < 0.02 or abs(v_c) < 0.5 * vb)
         self._stall = self._stall + self.dt if stopped else 0.0
         if self._stall > self.stall_time or self._mode is not None:
-            escape = self._escape(pose, w_c, target, r, weights, n_ok, scan, ok)
+            escape = self._escape(pose, w_c, target, r, weights, n_ok, scan)
             if escape is not None:
                 return escape
         traj = np.vstack([[r.start[0], r.start[1]], np.stack([r.x[best], r.y[best]], axis=1)])
@@ -422,7 +422,7 @@ class DynamicWindowController:
         """
         self._stall += self.dt
         if self._stall > self.stall_time:
-            escape = self._escape(pose, w_c, target, r, weights, 0, scan, None)
+            escape = self._escape(pose, w_c, target, r, weights, 0, scan)
             if escape is not None:
                 return escape
         vb = max(self.limits.v_min, v_c - self.limits.a_brake * self.dt)
@@ -440,7 +440,6 @@ class DynamicWindowController:
         weights: dict[str, float],
         n_ok: int,
         scan: Scan | None,
-        ok: NDArray[np.bool_] | None,
     ) -> Decision | None:
         """One step of the stall escape (None when it is over and the DWA decides again).
 
@@ -463,6 +462,7 @@ class DynamicWindowController:
         bearing = math.remainder(
             math.atan2(target[1] - pose[1], target[0] - pose[0]) - pose[2], 2 * math.pi
         )
+        rate = min(self.limits.w_max, abs(w_c) + self.limits.alpha * self.dt)  # turn in place
         if self._mode is None:
             self._mode, self._turn, self._esc_time = "turn", 0.0, 0.0
             if math.hypot(pose[0] - self._esc_origin[0], pose[1] - self._esc_origin[1]) > 0.5:
@@ -478,14 +478,10 @@ class DynamicWindowController:
             self._mode = "blocked"  # already facing the target: something is in the way
         if self._mode == "turn":
             sign = self._turn if self._turn != 0.0 else (1.0 if bearing >= 0 else -1.0)
-            rate = min(self.limits.w_max, abs(w_c) + self.limits.alpha * self.dt)
             clear = self._turn_clear(pose, np.array([sign * rate, -sign * rate]), scan)
             if clear.any():
                 self._turn = sign if clear[0] else -sign
-                wb = self._turn * rate
-                self.last = Decision(0.0, wb, self._arc(pose, 0.0, wb), len(r), n_ok, weights,
-                                     {}, "rotate")  # fmt: skip
-                return self.last
+                return self._in_place(pose, self._turn * rate, r, n_ok, weights, "rotate")
             self._mode = "blocked"
         if self._mode == "blocked":
             if self._esc_count > self.force_after:
@@ -496,14 +492,13 @@ class DynamicWindowController:
                 self._mode = "yield" if self.rng.random() < self.yield_probability else "stand"
             self._esc_time = self.dt
         if self._mode == "force":  # the last resort: turn the way that touches later
-            rate = min(self.limits.w_max, abs(w_c) + self.limits.alpha * self.dt)
             if self._turn == 0.0:
-                spin = self.evaluate(pose, np.zeros(2), np.array([rate, -rate]), scan)
+                spins = np.array([rate, -rate])
+                spin = self._static(pose, np.zeros(2), spins) if scan is None else (
+                    self.evaluate(pose, np.zeros(2), spins, scan)
+                )  # fmt: skip
                 self._turn = 1.0 if spin.t_hit[0] >= spin.t_hit[1] else -1.0
-            wb = self._turn * rate
-            self.last = Decision(0.0, wb, self._arc(pose, 0.0, wb), len(r), n_ok, weights, {},
-                                 "force")  # fmt: skip
-            return self.last
+            return self._in_place(pose, self._turn * rate, r, n_ok, weights, "force")
         free = self._yield_set(pose, r, scan) if self._mode == "yield" else None
         if free is not None and free.any():
             best = self._most_room(r, free, scan)
@@ -511,8 +506,19 @@ class DynamicWindowController:
             traj = np.vstack([[r.start[0], r.start[1]], np.stack([r.x[best], r.y[best]], axis=1)])
             self.last = Decision(vb, wb, traj, len(r), n_ok, weights, {}, "yield")
             return self.last
-        self.last = Decision(0.0, 0.0, self._arc(pose, 0.0, 0.0), len(r), n_ok, weights, {},
-                             "wait")  # fmt: skip
+        return self._in_place(pose, 0.0, r, n_ok, weights, "wait")
+
+    def _in_place(
+        self,
+        pose: Sequence[float],
+        w: float,
+        r: Rollouts,
+        n_ok: int,
+        weights: dict[str, float],
+        recovery: str,
+    ) -> Decision:
+        """A recovery decision that turns in place at ``w`` (0: stand)."""
+        self.last = Decision(0.0, w, self._arc(pose, 0.0, w), len(r), n_ok, weights, {}, recovery)
         return self.last
 
     @staticmethod

@@ -252,20 +252,15 @@ def cluster_obstacles(
 
     th = scan.pose[2]
     obstacles: list[Obstacle] = []
-    if not groups:
-        return obstacles
-    # nearest ray of every cluster, and the identities of all clusters at once
-    nearest = np.array([g[int(np.argmin(rng[g]))] for g in groups], dtype=np.int64)
-    rays = order[nearest]
-    near_static = stat[nearest]
-    near_points = scan.points[point_idx[rays]]
-    idents = _identities(near_points, th + wrapped[rays], near_static, grid, dynamic_quantum)
-    for g, k, ray, p, ident in zip(groups, nearest, rays, near_points, idents, strict=True):
+    for g in groups:
         gi = np.asarray(g)
-        d = float(scan.ranges[ray])
+        k = int(gi[np.argmin(rng[gi])])
+        ray = int(order[k])
         bearing = float(wrapped[ray])
-        _append(obstacles, Obstacle(d, bearing, p, bool(stat[k]), ident, order[gi]),
-                merge_same_block)  # fmt: skip
+        p = scan.points[point_idx[ray]]
+        ident = _identity(p, th + bearing, bool(stat[k]), grid, dynamic_quantum)
+        obstacle = Obstacle(float(scan.ranges[ray]), bearing, p, bool(stat[k]), ident, order[gi])
+        _append(obstacles, obstacle, merge_same_block)
     return obstacles
 
 
@@ -434,34 +429,6 @@ def _cluster_numba(
         _append(obstacles, Obstacle(d, bearing, p, bool(stat[k]), ident, order[gi]),
                 merge_same_block)  # fmt: skip
     return obstacles
-
-
-def _identities(
-    points: NDArray[np.float64],
-    directions: NDArray[np.float64],
-    static: NDArray[np.bool_],
-    grid: OccupancyGrid,
-    q: float,
-) -> list[tuple[object, ...]]:
-    """:func:`_identity` of many cluster points at once (one label lookup, vectorised probes)."""
-    labels = shelf_block_labels(grid)
-    probe = points + 0.5 * grid.resolution * np.stack([np.cos(directions), np.sin(directions)], 1)
-    cx = np.floor((probe[:, 0] - grid.origin[0]) / grid.resolution).astype(np.int64)
-    cy = np.floor((probe[:, 1] - grid.origin[1]) / grid.resolution).astype(np.int64)
-    inside = (cx >= 0) & (cy >= 0) & (cx < grid.width) & (cy < grid.height)
-    lab = np.zeros(len(points), dtype=np.int64)
-    lab[inside] = labels[cy[inside], cx[inside]]
-    out: list[tuple[object, ...]] = []
-    for i in range(len(points)):
-        if not static[i]:
-            out.append(("dyn", round(float(points[i, 0]) / q), round(float(points[i, 1]) / q)))
-        elif not inside[i]:
-            out.append(("wall", 0))
-        elif lab[i] > 0:
-            out.append(("shelf", int(lab[i])))
-        else:
-            out.append(_identity(points[i], float(directions[i]), True, grid, q))
-    return out
 
 
 def synthetic_scan(
