@@ -14,13 +14,13 @@ from acodwa_env.errors import ActionError, ConfigError, LayoutError, TaskError
 from acodwa_env.layouts import (
     load_layout,
     load_movingai_scen,
+    packaged_file,
     packaged_layouts,
     parse_ascii,
     read_movingai_map,
     read_nav2_map,
 )
 
-SHARED = Path(__file__).resolve().parents[2] / "shared" / "maps" / "movingai"
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -93,20 +93,20 @@ def test_bad_ascii(text, match):
 
 
 def test_movingai_map_and_scen():
-    lay = read_movingai_map(SHARED / "warehouse-10-20-10-2-1.map")
+    lay = read_movingai_map(packaged_file("warehouse-10-20-10-2-1.map"))
     assert (lay.grid.width, lay.grid.height) == (161, 63)
     assert (~lay.grid.occupied).sum() == 5699
-    tasks = load_movingai_scen(SHARED / "warehouse-10-20-10-2-1-even-1.scen", lay)
+    tasks = load_movingai_scen(packaged_file("warehouse-10-20-10-2-1-even-1.scen"), lay)
     assert all(lay.grid.is_free(t.start) and lay.grid.is_free(t.goal) for t in tasks[:100])
 
 
 def test_movingai_scenario_rows_drive_the_env():
     env = acodwa_env.parallel_env(
-        layout=str(SHARED / "warehouse-10-20-10-2-1.map"), n_robots=3,
-        tasks={"scenario": str(SHARED / "warehouse-10-20-10-2-1-random-1.scen")},
+        layout=str(packaged_file("warehouse-10-20-10-2-1.map")), n_robots=3,
+        tasks={"scenario": str(packaged_file("warehouse-10-20-10-2-1-random-1.scen"))},
     )  # fmt: skip
     _, infos = env.reset(seed=0)
-    rows = load_movingai_scen(SHARED / "warehouse-10-20-10-2-1-random-1.scen", env.layout)
+    rows = load_movingai_scen(packaged_file("warehouse-10-20-10-2-1-random-1.scen"), env.layout)
     for i in range(3):
         ctx = infos[f"robot_{i}"]["context"]
         assert env.layout.grid.world_to_cell(*ctx.start[:2]) == rows[i].start
@@ -114,7 +114,7 @@ def test_movingai_scenario_rows_drive_the_env():
 
 
 def test_damaged_movingai_header(tmp_path):
-    src = (SHARED / "warehouse-10-20-10-2-1.map").read_text().splitlines()
+    src = (packaged_file("warehouse-10-20-10-2-1.map")).read_text().splitlines()
     bad = tmp_path / "bad.map"
     bad.write_text("\n".join(["type octile", "height 70", *src[2:]]))
     with pytest.raises(LayoutError, match="height 70"):

@@ -3,28 +3,24 @@
 from __future__ import annotations
 
 import time
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from acodwa_env.grid import OccupancyGrid
-from acodwa_env.layouts import load_layout, load_movingai_scen, read_movingai_map
+from acodwa_env.layouts import load_layout, load_movingai_scen, packaged_file, read_movingai_map
 from baselines.global_planners import AStarPlanner
 from baselines.global_planners.postprocess import path_length, validate_grid_path
 
-MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps" / "movingai"
 CASES = [
     ("warehouse-10-20-10-2-1", "warehouse-10-20-10-2-1-random-1"),
     ("warehouse-10-20-10-2-2", "warehouse-10-20-10-2-2-even-1"),
 ]
 
 
-@pytest.mark.skipif(not MAPS.exists(), reason="shared MovingAI maps not available")
 @pytest.mark.parametrize(("map_name", "scen_name"), CASES)
 def test_astar_reproduces_scen_optimal_length(map_name: str, scen_name: str) -> None:
-    layout = read_movingai_map(MAPS / f"{map_name}.map", resolution=1.0)
-    tasks = load_movingai_scen(MAPS / f"{scen_name}.scen", layout)[:60]
+    layout = read_movingai_map(packaged_file(f"{map_name}.map"), resolution=1.0)
+    tasks = load_movingai_scen(packaged_file(f"{scen_name}.scen"), layout)[:60]
     assert len(tasks) >= 50
     planner = AStarPlanner()
     for task in tasks:

@@ -99,10 +99,33 @@ def _number(path: Path, key: str, value: object, *, positive: bool = False) -> f
     return out
 
 
+MOVINGAI_PACKAGE = "acodwa_env.layouts.movingai"
+
+
 def packaged_layouts() -> list[str]:
-    """Names of the layouts that ship with the package."""
+    """Names of the layouts that ship with the package.
+
+    The ASCII layouts, and the two MovingAI warehouse maps of ``acodwa_env/layouts/movingai/``
+    (Sturtevant 2012; attribution in its README) under their file stems.
+    """
     root = resources.files("acodwa_env.layouts")
-    return sorted(p.name[:-4] for p in root.iterdir() if p.name.endswith(".txt"))
+    ascii_names = [p.name[:-4] for p in root.iterdir() if p.name.endswith(".txt")]
+    movingai = resources.files(MOVINGAI_PACKAGE)
+    map_names = [p.name[:-4] for p in movingai.iterdir() if p.name.endswith(".map")]
+    return sorted(ascii_names + map_names)
+
+
+def packaged_file(name: str) -> Path:
+    """The path of a file shipped in ``acodwa_env/layouts/movingai/`` (a ``.map`` or ``.scen``).
+
+    Raises:
+        LayoutError: naming the files that do ship, if ``name`` is not one of them.
+    """
+    movingai = resources.files(MOVINGAI_PACKAGE)
+    shipped = sorted(p.name for p in movingai.iterdir() if p.name.endswith((".map", ".scen")))
+    if name not in shipped:
+        raise LayoutError(f"{name!r} is not a packaged MovingAI file; packaged: {shipped}")
+    return Path(str(movingai.joinpath(name)))
 
 
 def parse_ascii(text: str, *, name: str = "ascii", resolution: float = 1.0) -> Layout:
@@ -357,8 +380,10 @@ def load_layout(spec: str, *, resolution: float = 1.0) -> Layout:
         raise LayoutError(f"resolution must be positive, got {resolution!r}")
     names = packaged_layouts()
     if spec in names:
-        text = resources.files("acodwa_env.layouts").joinpath(f"{spec}.txt").read_text()
-        return parse_ascii(text, name=spec, resolution=resolution)
+        ascii_file = resources.files("acodwa_env.layouts").joinpath(f"{spec}.txt")
+        if ascii_file.is_file():
+            return parse_ascii(ascii_file.read_text(), name=spec, resolution=resolution)
+        return read_movingai_map(packaged_file(f"{spec}.map"), resolution=resolution)
     path = Path(spec).expanduser()
     if not path.exists():
         raise LayoutError(
