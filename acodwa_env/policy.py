@@ -72,3 +72,12 @@ class RandomPolicy:
     def act(self, observation: Mapping[str, NDArray[np.float32]]) -> NDArray[np.float32]:
         """Draws an action uniformly in [-1, 1]²."""
         return self._rng.uniform(-1.0, 1.0, size=2).astype(np.float32)
+
+
+def agent_seed(seed: int, index: int) -> int:
+    """The policy seed of agent ``index`` in the episode with ``seed``.
+
+    One derivation for the evaluation runner, the training callbacks and the scripts, so that a
+    policy sees the same random stream wherever an episode is replayed.
+    """
+    return int(np.random.SeedSequence([seed, index]).generate_state(1)[0])

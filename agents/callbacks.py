@@ -4,7 +4,7 @@ The evaluation runs whole episodes of the *target* env (dict observations) throu
 :class:`acodwa_env.policy.Policy` interface, exactly as the evaluation runner does, and computes
 the project's metrics per robot-episode from the step infos: success (``reached_goal`` at least
 once), collision events (``infos["collisions"]``, all types), executed path length up to the
-arrival and turns (``acodwa_env.evaluation.metrics``). Results go to TensorBoard (``eval/*``) and
+arrival and turns (``acodwa_env.metrics``). Results go to TensorBoard (``eval/*``) and
 to ``eval.csv`` in the run folder (the learning curve).
 """
 
@@ -21,13 +21,9 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from tqdm import tqdm
 
+from acodwa_env import metrics as _metrics
 from acodwa_env.env import WarehouseEnv
-from acodwa_env.policy import Policy
-
-try:  # the evaluation package is optional for training; path length falls back to a sum
-    from acodwa_env.evaluation import metrics as _metrics
-except ImportError:  # pragma: no cover - only without acodwa_env.evaluation
-    _metrics = None
+from acodwa_env.policy import Policy, agent_seed
 
 EVAL_FIELDS = (
     "timesteps", "wall_s", "episodes", "success_rate", "collisions_per_robot_episode",
@@ -35,20 +31,11 @@ EVAL_FIELDS = (
 )  # fmt: skip
 
 
-def agent_seed(seed: int, index: int) -> int:
-    """Per-agent policy seed, the evaluation runner's derivation."""
-    return int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
-
-
 def _path_length(poses: np.ndarray) -> float:
-    if _metrics is not None:
-        return float(_metrics.path_length(poses))
-    return float(np.sum(np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=1)))
+    return float(_metrics.path_length(poses))
 
 
 def _turns(poses: np.ndarray) -> float:
-    if _metrics is None:
-        return float("nan")
     return float(_metrics.trajectory_turns(poses).turns)
 
 

@@ -28,9 +28,10 @@ from numpy.typing import NDArray
 
 import acodwa_env
 from acodwa_env.config import EnvConfig
-from acodwa_env.env.observations import ObservationBuilder
+from acodwa_env.env.observations import ObservationFlattener
 from acodwa_env.errors import CheckpointError
 from acodwa_env.policy import EpisodeContext
+from agents.weights_env import WeightedNavigation
 
 #: Version of the flat observation layout (see acodwa_env.env.observations). Checked on load.
 FLAT_LAYOUT = "lidar/range,goal/diag,v/v_max,w/w_max,cos,sin,x,y"
@@ -60,37 +61,6 @@ def observation_metadata(config: EnvConfig, extra_features: int = 0) -> dict[str
         "w_max": r.w_max,
         "layout": config.layout,
     }
-
-
-class ObservationFlattener:
-    """Turns one dict observation into the env's flat observation (same builder, same formula).
-
-    Args:
-        context: the episode context (robot, lidar and floor plan define the normalisation).
-    """
-
-    def __init__(self, context: EpisodeContext) -> None:
-        cfg = EnvConfig(robot=context.robot, lidar=context.lidar, observation="flat")
-        self.builder = ObservationBuilder(cfg, context.layout.grid)
-        self.dim = self.builder.flat_dim
-        self._index = np.zeros(1, dtype=np.int64)
-
-    def __call__(self, observation: Mapping[str, NDArray[np.float32]] | NDArray[np.float32]):
-        """The flat observation (float32, shape (n_rays + 8,)); flat input passes through."""
-        if not isinstance(observation, Mapping):
-            flat = np.asarray(observation, dtype=np.float32)
-            if flat.shape != (self.dim,):
-                raise ValueError(f"flat observation has shape {flat.shape}, expected ({self.dim},)")
-            return flat
-        pose = np.asarray(observation["pose"], dtype=np.float64)
-        g = np.asarray(observation["goal"], dtype=np.float64)
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        # the builder takes the world goal; the observation holds it in the robot frame
-        goal = pose[:2] + np.array([c * g[0] - s * g[1], s * g[0] + c * g[1]])
-        lidar = np.asarray(observation["lidar"], dtype=np.float64)
-        vel = np.asarray(observation["velocity"], dtype=np.float64)
-        out = self.builder.build(lidar[None], pose[None], vel[None], goal[None], self._index)
-        return np.asarray(out[0], dtype=np.float32)
 
 
 def load_model(checkpoint: str | Path, *, kind: str, device: str = "cpu") -> Any:
@@ -257,8 +227,6 @@ class PPODWAPolicy(PPOPolicy):
         model: Any = None,
     ) -> None:
         super().__init__(checkpoint, deterministic=deterministic, device=device, model=model)
-        from agents.weights_env import WeightedNavigation
-
         dwa = self.meta.get("dwa", {})
         over = dict(dwa.get("planner_overrides", {})) | dict(planner_overrides or {})
         self.nav = WeightedNavigation(

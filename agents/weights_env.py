@@ -9,7 +9,8 @@ clearance and velocity critics of that robot's DWA; the DWA then picks (v, ω) a
 env steps. Rewards, episode ends and infos are the wrapped env's (its named reward terms), with
 ``infos[agent]["dwa_weights"]``.
 
-Observation: the env's flat observation (:class:`agents.ppo.ObservationFlattener`) followed by
+Observation: the env's flat observation
+(:class:`acodwa_env.env.observations.ObservationFlattener`) followed by
 two dense-area features from the same lidar, over the front half-plane (±90°, the sector
 the improved ACO-DWA clusters): the fraction of rays shorter than 1.5 m and the minimum range over
 the lidar range.
@@ -27,6 +28,7 @@ from pettingzoo import ParallelEnv
 
 from acodwa_env.config import EnvConfig, load_config
 from acodwa_env.env import WarehouseEnv
+from acodwa_env.env.observations import ObservationFlattener
 from acodwa_env.policy import EpisodeContext
 
 N_FEATURES = 2
@@ -175,8 +177,6 @@ class DWAWeightsEnv(ParallelEnv):
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, Any], dict[str, Any]]:
         """Resets the env and every robot's navigation policy (one ACO plan each)."""
-        from agents.ppo import ObservationFlattener
-
         if seed is not None:
             self._root = np.random.SeedSequence(seed)
         obs, infos = self.env.reset(seed=seed)

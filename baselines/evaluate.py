@@ -12,8 +12,9 @@ import sys
 from collections.abc import Sequence
 
 from acodwa_env.errors import AcodwaError
-from acodwa_env.evaluation.experiment import load_experiment, parse_policy_list
-from acodwa_env.evaluation.runner import run_experiment
+from baselines.evaluation import plots
+from baselines.evaluation.experiment import load_experiment, parse_policy_list, scenario_configs
+from baselines.evaluation.runner import run_experiment
 
 
 def _csv(text: str) -> list[str]:
@@ -92,6 +93,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             address=args.address, resume=args.resume, overwrite=args.overwrite,
             repair=args.repair, limit=args.limit, progress=not args.no_progress,
         )  # fmt: skip
+        plots.make_all(outcome.folder, exp, scenario_configs(exp, path), exp.seed_list())
     except AcodwaError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -159,7 +159,7 @@ def _global_planner(spec: ComponentSpec) -> Any:
 
 
 def resolve(entry_point: str) -> Any:
-    """Imports ``"module:attr"`` and returns the attribute.
+    """Imports ``"module:attr"`` (``attr`` may be dotted) and returns the attribute.
 
     Raises:
         ConfigError: if the string is malformed, the module is missing or has no such attribute.
@@ -168,14 +168,29 @@ def resolve(entry_point: str) -> Any:
         raise ConfigError(f"entry point {entry_point!r} must look like 'package.module:attr'")
     mod_name, attr = entry_point.split(":")
     try:
-        module = importlib.import_module(mod_name)
+        obj: Any = importlib.import_module(mod_name)
     except ImportError as exc:
         raise ConfigError(
             f"cannot import {mod_name!r} for entry point {entry_point!r}: {exc}"
         ) from exc
-    if not hasattr(module, attr):
-        raise ConfigError(f"module {mod_name!r} has no attribute {attr!r}")
-    return getattr(module, attr)
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise ConfigError(f"module {mod_name!r} has no attribute {attr!r}")
+        obj = getattr(obj, part)
+    return obj
+
+
+#: Checkpoint schemes of policy specs: ``"<scheme>:<path>"`` loads ``path`` with the class named
+#: here. They are entry points (data), so the registry never imports the learners' packages
+#: statically: ``agents`` sits above ``baselines`` (docs/architecture.md).
+CHECKPOINT_SCHEMES: dict[str, str] = {"ppo": "agents.ppo:PPOPolicy"}
+
+
+def register_checkpoint_scheme(scheme: str, entry_point: str) -> None:
+    """Adds a ``"<scheme>:<checkpoint path>"`` policy spec (the class must have ``load(path)``)."""
+    if not scheme.isidentifier():
+        raise ConfigError(f"checkpoint scheme {scheme!r} must be an identifier, e.g. 'ppo'")
+    CHECKPOINT_SCHEMES[scheme] = entry_point
 
 
 def make_policy(name: str, **overrides: Any) -> Policy:

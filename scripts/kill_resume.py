@@ -141,7 +141,7 @@ def compare(reference: Path, other: Path) -> list[str]:
 
 def verify(folder: Path) -> str | None:
     """None if the folder's results verify against their index, else the error message."""
-    from acodwa_env.evaluation.recorder import COLUMNS, ResultsStore
+    from baselines.evaluation.recorder import COLUMNS, ResultsStore
 
     try:
         ResultsStore(folder, COLUMNS).verify()

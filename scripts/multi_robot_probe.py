@@ -47,7 +47,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import acodwa_env  # noqa: E402
-from acodwa_env.evaluation.runner import agent_seed  # noqa: E402
+from acodwa_env.policy import agent_seed  # noqa: E402
 from acodwa_env.sim.robot import OBSTACLE, ROBOT, SHELF, WALL  # noqa: E402
 from baselines.local_controllers.critics import rectangle_point_distance  # noqa: E402
 from baselines.registry import make_policy  # noqa: E402

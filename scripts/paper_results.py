@@ -5,7 +5,7 @@ Usage::
     python scripts/paper_results.py results/paper [--out docs/results.md]
 
 Every number comes from the run folder's ``results.csv`` (through
-:func:`acodwa_env.evaluation.report.episode_means`); the paper's figures are quoted from its
+:func:`baselines.evaluation.report.episode_means`); the paper's figures are quoted from its
 results section (ALGORITHMS.md §0). Nothing is typed in by hand.
 """
 
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from acodwa_env.evaluation.recorder import read_csv_rows
+from baselines.evaluation.recorder import read_csv_rows
 
 PAPER = {
     "aco_dwa": {"path_length": "42 m", "plan_turns": "10", "convergence_iter": "413"},

@@ -11,7 +11,9 @@ import numpy as np
 import pytest
 
 from acodwa_env.errors import CheckpointError, ConfigError
-from acodwa_env.evaluation import (
+from acodwa_env.policy import RandomPolicy
+from baselines.evaluate import main
+from baselines.evaluation import (
     EpisodeTask,
     EvaluationError,
     PolicySpec,
@@ -20,10 +22,8 @@ from acodwa_env.evaluation import (
     run_episode,
     run_experiment,
 )
-from acodwa_env.evaluation.recorder import read_csv_rows
-from acodwa_env.evaluation.report import SUMMARY_METRICS, canonical_rows
-from acodwa_env.policy import RandomPolicy
-from baselines.evaluate import main
+from baselines.evaluation.recorder import read_csv_rows
+from baselines.evaluation.report import SUMMARY_METRICS, canonical_rows
 
 RANDOM = "acodwa_env.policy:RandomPolicy"
 TINY_ENV = {"layout": "open_10x10", "n_robots": 2, "max_cycles": 40}

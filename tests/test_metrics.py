@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from acodwa_env.evaluation import metrics as m
-from acodwa_env.evaluation.recorder import AgentTrack, plan_fields, robot_row
+from acodwa_env import metrics as m
 from acodwa_env.grid import OccupancyGrid
+from baselines.evaluation.recorder import AgentTrack, plan_fields, robot_row
 
 
 def straight(x0, y0, x1, y1, step=0.05, theta=None):

@@ -13,9 +13,10 @@ pytest.importorskip("stable_baselines3")
 pytest.importorskip("supersuit")
 
 import acodwa_env
+from acodwa_env.env.observations import ObservationFlattener
 from acodwa_env.errors import CheckpointError, ConfigError
 from agents.config import load_train_config
-from agents.ppo import ObservationFlattener, PPODWAPolicy, PPOPolicy
+from agents.ppo import PPODWAPolicy, PPOPolicy
 from agents.train import main, train
 from agents.weights_env import DWAWeightsEnv, softmax_weights
 
@@ -62,7 +63,7 @@ def test_tiny_train_writes_checkpoints_logs_and_curve(tiny_run):
 
 
 def test_checkpoint_evaluates_through_the_runner(tiny_run):
-    from acodwa_env.evaluation import EpisodeTask, PolicySpec, run_episode
+    from baselines.evaluation import EpisodeTask, PolicySpec, run_episode
 
     ckpt = str(tiny_run / "final_model.zip")
     env = {"layout": "open_10x10", "n_robots": 2, "max_cycles": 30, "tasks": {"min_distance": 3}}

@@ -19,6 +19,8 @@ The flat observation concatenates ``lidar / range``, ``goal / diag``, ``v / v_ma
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 import numpy as np
 from gymnasium import spaces
@@ -26,6 +28,9 @@ from numpy.typing import NDArray
 
 from acodwa_env.config import EnvConfig
 from acodwa_env.grid import OccupancyGrid
+
+if TYPE_CHECKING:
+    from acodwa_env.policy import EpisodeContext
 
 F32 = np.float32
 
@@ -136,3 +141,34 @@ class ObservationBuilder:
             for k, i in enumerate(indices):
                 out[k]["detections"] = detections[i]
         return out
+
+
+class ObservationFlattener:
+    """Turns one dict observation into the env's flat observation (same builder, same formula).
+
+    Args:
+        context: the episode context (robot, lidar and floor plan define the normalisation).
+    """
+
+    def __init__(self, context: EpisodeContext) -> None:
+        cfg = EnvConfig(robot=context.robot, lidar=context.lidar, observation="flat")
+        self.builder = ObservationBuilder(cfg, context.layout.grid)
+        self.dim = self.builder.flat_dim
+        self._index = np.zeros(1, dtype=np.int64)
+
+    def __call__(self, observation: Mapping[str, NDArray[np.float32]] | NDArray[np.float32]):
+        """The flat observation (float32, shape (n_rays + 8,)); flat input passes through."""
+        if not isinstance(observation, Mapping):
+            flat = np.asarray(observation, dtype=np.float32)
+            if flat.shape != (self.dim,):
+                raise ValueError(f"flat observation has shape {flat.shape}, expected ({self.dim},)")
+            return flat
+        pose = np.asarray(observation["pose"], dtype=np.float64)
+        g = np.asarray(observation["goal"], dtype=np.float64)
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        # the builder takes the world goal; the observation holds it in the robot frame
+        goal = pose[:2] + np.array([c * g[0] - s * g[1], s * g[0] + c * g[1]])
+        lidar = np.asarray(observation["lidar"], dtype=np.float64)
+        vel = np.asarray(observation["velocity"], dtype=np.float64)
+        out = self.builder.build(lidar[None], pose[None], vel[None], goal[None], self._index)
+        return np.asarray(out[0], dtype=np.float32)

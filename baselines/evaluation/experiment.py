@@ -21,7 +21,6 @@ current directory, then against the experiment file's folder and its parents.
 from __future__ import annotations
 
 import hashlib
-import importlib
 import json
 import os
 from collections.abc import Callable, Mapping, Sequence
@@ -32,6 +31,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from acodwa_env.config import EnvConfig, format_validation_error, load_config, read_yaml_mapping
 from acodwa_env.errors import AcodwaError, CheckpointError, ConfigError
+from baselines import registry
 
 
 class EvaluationError(AcodwaError, RuntimeError):
@@ -203,26 +203,10 @@ def digest(obj: Any) -> str:
 
 
 # ---------------------------------------------------------------------------- policy specs
-def import_entry_point(spec: str) -> Any:
-    """Imports ``"module:attr"`` (attr may be dotted)."""
-    if ":" not in spec:
-        raise ConfigError(f"entry point {spec!r} must look like 'module:attr'")
-    mod_name, attr = spec.split(":", 1)
-    try:
-        obj: Any = importlib.import_module(mod_name)
-    except ImportError as exc:
-        raise ConfigError(f"cannot import {mod_name!r} for {spec!r}: {exc}") from exc
-    for part in attr.split("."):
-        if not hasattr(obj, part):
-            raise ConfigError(f"{mod_name!r} has no attribute {attr!r} (from {spec!r})")
-        obj = getattr(obj, part)
-    return obj
-
-
-def _build_ppo(path: str, params: Mapping[str, Any]) -> Any:
+def _build_checkpoint(scheme: str, path: str, params: Mapping[str, Any]) -> Any:
     if not (os.path.isfile(path) and os.access(path, os.R_OK)):
-        raise CheckpointError(f"PPO checkpoint {path!r} is missing or unreadable")
-    cls = import_entry_point("agents.ppo:PPOPolicy")
+        raise CheckpointError(f"{scheme.upper()} checkpoint {path!r} is missing or unreadable")
+    cls = registry.resolve(registry.CHECKPOINT_SCHEMES[scheme])
     if hasattr(cls, "load"):
         return cls.load(path, **params)
     return cls(path, **params)
@@ -232,8 +216,9 @@ def build_policy(spec: str, params: Mapping[str, Any] | None = None) -> Any:
     """Builds one policy from a spec.
 
     Args:
-        spec: a ``baselines.registry`` name, a ``"module:attr"`` callable, or ``"ppo:<path>"``
-            (``agents.ppo:PPOPolicy``, imported lazily).
+        spec: a ``baselines.registry`` name, a ``"module:attr"`` callable, or
+            ``"<scheme>:<checkpoint path>"`` for a scheme of ``registry.CHECKPOINT_SCHEMES``
+            (``"ppo:agents/checkpoints/ppo_small.zip"`` loads ``agents.ppo:PPOPolicy``).
         params: keyword overrides passed to the constructor.
 
     Returns:
@@ -241,24 +226,18 @@ def build_policy(spec: str, params: Mapping[str, Any] | None = None) -> Any:
 
     Raises:
         ConfigError: for an unknown name or a spec that does not build a policy.
-        CheckpointError: for a missing or unreadable PPO checkpoint.
+        CheckpointError: for a missing or unreadable checkpoint.
     """
     params = dict(params or {})
-    if spec.startswith("ppo:"):
-        policy = _build_ppo(spec[4:], params)
+    scheme, _, rest = spec.partition(":")
+    if rest and scheme in registry.CHECKPOINT_SCHEMES:
+        policy = _build_checkpoint(scheme, rest, params)
     elif ":" in spec:
-        factory = import_entry_point(spec)
+        factory = registry.resolve(spec)
         if not callable(factory):
             raise ConfigError(f"policy entry point {spec!r} is not callable")
         policy = factory(**params)
     else:
-        try:
-            registry = importlib.import_module("baselines.registry")
-        except ImportError as exc:
-            raise ConfigError(
-                f"policy {spec!r} is a registry name but baselines.registry cannot be imported "
-                f"({exc}); use a 'module:attr' spec"
-            ) from exc
         try:
             policy = registry.make_policy(spec, **params)
         except (KeyError, TypeError, ValueError) as exc:

@@ -20,9 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from acodwa_env.evaluation.experiment import ExperimentConfig
-from acodwa_env.evaluation.report import SUMMARY_METRICS
-from acodwa_env.evaluation.runner import EpisodeTask, run_episode, safe_name
+from baselines.evaluation.experiment import ExperimentConfig
+from baselines.evaluation.report import SUMMARY_METRICS
+from baselines.evaluation.runner import EpisodeTask, run_episode, safe_name
 
 BAR_METRICS = (
     "success", "collision_free_success", "collisions_robot", "collisions_static",
@@ -32,7 +32,12 @@ BAR_METRICS = (
 
 
 def _pyplot() -> Any:
-    import matplotlib
+    try:
+        import matplotlib
+    except ImportError as exc:
+        raise ImportError(
+            "plots need matplotlib: pip install 'acodwa_env[eval]' (or pass --no-plots)"
+        ) from exc
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

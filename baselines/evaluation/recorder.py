@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from acodwa_env.evaluation.experiment import ResultsCorruptError
+from baselines.evaluation.experiment import ResultsCorruptError
 
 COLLISION_TYPES = ("robot", "static", "obstacle")
 EpisodeKey = tuple[str, str, int]
@@ -288,7 +288,7 @@ def _lookup(stats: Mapping[str, Any], *names: str) -> Any:
 
 def plan_fields(stats: Mapping[str, Any] | None) -> dict[str, Any]:
     """Planning metrics from a policy's ``stats()`` (keys documented in docs/evaluation.md)."""
-    from acodwa_env.evaluation import metrics as m
+    from acodwa_env import metrics as m
 
     out: dict[str, Any] = {}
     if not stats:
@@ -336,7 +336,7 @@ def robot_row(
     stats: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Metrics of one robot-episode (ALGORITHMS.md §4), as one CSV row (without the keys)."""
-    from acodwa_env.evaluation import metrics as m
+    from acodwa_env import metrics as m
 
     poses = np.stack(track.poses)
     arrival = m.first_arrival_index(track.reached)

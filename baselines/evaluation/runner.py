@@ -8,7 +8,7 @@ the metric rows are computed at the end. A crash becomes failure rows carrying t
 
 A sweep runs the missing episodes sequentially, on local processes
 (:class:`~concurrent.futures.ProcessPoolExecutor`) or on Ray, and appends each finished episode
-to the :class:`~acodwa_env.evaluation.recorder.ResultsStore` in completion order.
+to the :class:`~baselines.evaluation.recorder.ResultsStore` in completion order.
 """
 
 from __future__ import annotations
@@ -29,17 +29,18 @@ from typing import Any
 import numpy as np
 
 from acodwa_env.config import load_config
-from acodwa_env.evaluation import report as rep
-from acodwa_env.evaluation.experiment import (
+from acodwa_env.policy import agent_seed
+from baselines import registry
+from baselines.evaluation import report as rep
+from baselines.evaluation.experiment import (
     EvaluationError,
     ExperimentConfig,
     PolicySpec,
     build_policy,
     digest,
-    import_entry_point,
     scenario_configs,
 )
-from acodwa_env.evaluation.recorder import (
+from baselines.evaluation.recorder import (
     COLUMNS,
     ResultsStore,
     TrajectoryRecorder,
@@ -76,14 +77,9 @@ class EpisodeResult:
     frames: list[np.ndarray] = field(default_factory=list)
 
 
-def agent_seed(seed: int, index: int) -> int:
-    """The policy seed of agent ``index`` in the episode with ``seed``."""
-    return int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
-
-
 def make_env(entry_point: str, config: Any, render_mode: str | None = None) -> Any:
     """Builds an env from a ``"module:attr"`` class or factory and a validated config."""
-    factory = import_entry_point(entry_point)
+    factory = registry.resolve(entry_point)
     if render_mode is None:
         return factory(config)
     return factory(config, render_mode=render_mode)
@@ -367,13 +363,14 @@ def run_experiment(
         repair: cut a damaged results file back to its last verified episode.
         limit: run at most this many new episodes.
         progress: show a progress bar.
-        report: write the summary, plots and video afterwards.
+        report: write the summary afterwards (plots and video: ``plots.make_all``, which the
+            CLI calls after this).
 
     Returns:
         The :class:`RunOutcome`.
     """
     envs = scenario_configs(exp, experiment_file)
-    import_entry_point(exp.env_entry_point)
+    registry.resolve(exp.env_entry_point)
     seeds = exp.seed_list()
     for p in exp.policies:
         build_policy(p.spec, p.params)
@@ -416,7 +413,4 @@ def run_experiment(
             folder, exp.baseline, f"{exp.name}: summary", list(exp.scenarios),
             [p.name for p in exp.policies],
         )  # fmt: skip
-        from acodwa_env.evaluation import plots
-
-        plots.make_all(folder, exp, envs, seeds)
     return outcome

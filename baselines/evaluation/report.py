@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 from scipy import stats as sps
 
-from acodwa_env.evaluation.experiment import EvaluationError
-from acodwa_env.evaluation.recorder import (
+from baselines.evaluation.experiment import EvaluationError
+from baselines.evaluation.recorder import (
     KEY_COLUMNS,
     TIMING_COLUMNS,
     ResultsStore,

@@ -7,7 +7,7 @@ summarises ``results.csv``; :mod:`.plots` draws it. See docs/evaluation.md.
 
 from __future__ import annotations
 
-from acodwa_env.evaluation.experiment import (
+from baselines.evaluation.experiment import (
     EvaluationError,
     ExperimentConfig,
     PolicySpec,
@@ -15,7 +15,7 @@ from acodwa_env.evaluation.experiment import (
     build_policy,
     load_experiment,
 )
-from acodwa_env.evaluation.runner import EpisodeTask, run_episode, run_experiment
+from baselines.evaluation.runner import EpisodeTask, run_episode, run_experiment
 
 __all__ = [
     "EpisodeTask",
