@@ -23,7 +23,8 @@ def parallel_env(config: Any = None, render_mode: str | None = None, **kwargs: A
     """Builds the parallel (simultaneous-action) warehouse environment.
 
     Args:
-        config: an EnvConfig, a dict, a YAML path, or None for the defaults.
+        config: an EnvConfig, a dict, a YAML path, a shipped env config name (``"paper_single"``)
+            or None for the defaults.
         render_mode: ``"rgb_array"``, ``"human"`` or None.
         **kwargs: config overrides (``n_robots=8``) or ``overrides=["robot.v_max=1.5"]``.
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping
+from importlib import resources
 from pathlib import Path
 from typing import Any, Literal, TypeVar
 
@@ -285,6 +286,45 @@ def read_yaml_mapping(path: str | Path, what: str = "config file") -> dict[str, 
     return loaded
 
 
+SHIPPED_CONFIGS = "acodwa_configs"
+
+
+def shipped_config(group: str, name: str) -> Path:
+    """The path of a shipped config ``configs/<group>/<name>.yaml`` (package ``acodwa_configs``).
+
+    Works from a source checkout, an editable install and a wheel alike.
+
+    Args:
+        group: ``"env"``, ``"planners"``, ``"train"`` or ``"experiments"``.
+        name: the file stem, e.g. ``"paper_single"``.
+
+    Raises:
+        ConfigError: naming the shipped configs of ``group`` if there is no such file.
+    """
+    folder = resources.files(SHIPPED_CONFIGS).joinpath(group)
+    path = folder.joinpath(f"{name}.yaml")
+    if not path.is_file():
+        names = sorted(shipped_config_names(group))
+        raise ConfigError(f"no shipped {group} config {name!r}; shipped: {names}")
+    return Path(str(path))
+
+
+def shipped_config_names(group: str) -> list[str]:
+    """The stems of the shipped configs of ``group`` (``configs/<group>/*.yaml``)."""
+    folder = resources.files(SHIPPED_CONFIGS).joinpath(group)
+    if not folder.is_dir():
+        return []
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+
+def _config_file(source: str | Path) -> Path:
+    """A YAML path, or the shipped env config of that name (``"paper_single"``)."""
+    path = Path(source)
+    if path.exists() or path.suffix in (".yaml", ".yml") or len(path.parts) > 1:
+        return path
+    return shipped_config("env", str(source))
+
+
 def load_config(
     source: str | Path | Mapping[str, Any] | EnvConfig | None = None,
     overrides: Iterable[str] | Mapping[str, Any] | None = None,
@@ -292,7 +332,8 @@ def load_config(
     """Builds a validated :class:`EnvConfig`.
 
     Args:
-        source: a YAML path, a dict, an existing config, or None for the defaults.
+        source: a YAML path, the name of a shipped env config (``"paper_single"``, see
+            :func:`shipped_config_names`), a dict, an existing config, or None for the defaults.
         overrides: dotted overrides applied on top (``["n_robots=8"]`` or ``{"n_robots": 8}``).
 
     Returns:
@@ -302,6 +343,8 @@ def load_config(
         ConfigError: on a missing file, invalid YAML, an unknown key or an invalid value; the
             message names each offending key.
     """
+    if isinstance(source, str | Path):
+        source = _config_file(source)
     return load_model(EnvConfig, source, overrides, what="configuration", file="config file")
 
 

@@ -24,7 +24,7 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from acodwa_env.config import deep_merge, parse_overrides
+from acodwa_env.config import deep_merge, parse_overrides, shipped_config, shipped_config_names
 from acodwa_env.errors import ConfigError
 from acodwa_env.policy import Policy, RandomPolicy
 from baselines.global_planners.base import make_global_planner
@@ -33,7 +33,6 @@ from baselines.local_controllers.dwa import DynamicWindowController
 from baselines.local_controllers.tracker import PurePursuitTracker
 from baselines.navigation_policy import NavigationPolicy
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs" / "planners"
 LOCAL_CONTROLLERS = {"dwa": DynamicWindowController, "tracker": PurePursuitTracker}
 WEIGHT_ADAPTERS = {"aco_gap": GapPheromoneWeights}
 
@@ -95,8 +94,8 @@ class PlannerConfig(_Strict):
 
 
 def available_policies() -> list[str]:
-    """Names of the planner configs in ``configs/planners``."""
-    return sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
+    """Names of the planner configs shipped in ``configs/planners``."""
+    return shipped_config_names("planners")
 
 
 def load_planner_config(name: str, overrides: dict[str, Any] | None = None) -> PlannerConfig:
@@ -105,7 +104,12 @@ def load_planner_config(name: str, overrides: dict[str, Any] | None = None) -> P
     Raises:
         ConfigError: for a missing file, invalid YAML, or an invalid/unknown key.
     """
-    path = Path(name) if name.endswith((".yaml", ".yml")) else CONFIG_DIR / f"{name}.yaml"
+    if name.endswith((".yaml", ".yml")):
+        path = Path(name)
+    elif name in available_policies():
+        path = shipped_config("planners", name)
+    else:
+        path = Path("configs", "planners", f"{name}.yaml")
     if not path.exists():
         raise ConfigError(
             f"unknown policy {name!r}: no {path}; choose one of {available_policies()} "
