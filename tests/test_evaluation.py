@@ -287,3 +287,18 @@ def test_registry_policies_report_plan_and_step_statistics():
     assert 1 <= row["convergence_iter"] <= 40 and row["plan_iterations"] == 40
     assert row["plan_time_ms"] > 0 and row["step_time_p95_ms"] >= 0
     assert res.arrays["robot_0/trace"].size == 40 and res.arrays["robot_0/points"].shape[1] == 2
+
+
+def test_policies_warm_up_once_per_process_outside_timed_episodes(tmp_path, monkeypatch):
+    from baselines.evaluation import runner
+
+    monkeypatch.setattr(runner, "_WARMED", {})
+    task = EpisodeTask("open", TINY_ENV, PolicySpec(spec="test_evaluation:TracingPolicy"), 7)
+    first = run_episode(task)
+    second = run_episode(task)
+    assert first.warm_up_s > 0.0 and second.warm_up_s == 0.0
+    assert all(r["episode_wall_s"] > 0 for r in first.rows)
+    monkeypatch.setattr(runner, "_WARMED", {})
+    run_experiment(experiment(tmp_path), progress=False, report=False)
+    meta = json.loads((tmp_path / "run" / "metadata.json").read_text())
+    assert set(meta["runs"][-1]["warm_up_s"]) == {"aco_dwa", "aco"}

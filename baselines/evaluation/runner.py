@@ -75,6 +75,45 @@ class EpisodeResult:
     arrays: dict[str, np.ndarray] = field(default_factory=dict)
     error: str | None = None
     frames: list[np.ndarray] = field(default_factory=list)
+    warm_up_s: float = 0.0
+
+
+#: Policy labels already warmed up in this process, with the seconds the warm-up took.
+_WARMED: dict[str, float] = {}
+
+
+def warm_up_policy(task: EpisodeTask) -> float:
+    """Runs the task's policy once, untimed, so no timed episode pays for compilation.
+
+    The numba kernels of the planners compile (or load from numba's on-disk cache) on their
+    first call in a process. This runs one robot of the task's own scenario for a few steps the
+    first time a policy label is met in this process, so that ``plan_time_ms`` and
+    ``step_time_mean_ms`` of the episodes measure planning, not compilation.
+
+    Returns:
+        The warm-up's wall seconds (0.0 if the label was already warm here). A failing warm-up
+        is not an error here: the episode itself will report it.
+    """
+    if task.policy.name in _WARMED:
+        return 0.0
+    t0 = time.perf_counter()
+    env = None
+    try:
+        cfg = load_config(task.env_config, {"n_robots": 1, "max_cycles": 3})
+        env = make_env(task.env_entry_point, cfg)
+        obs, _ = env.reset(seed=task.seed)
+        policy = build_policy(task.policy.spec, task.policy.params)
+        policy.reset(env.unwrapped.episode_context("robot_0"), seed=0)
+        while env.agents:
+            obs, *_ = env.step({a: policy.act(obs[a]) for a in env.agents})
+    except Exception:  # the real episode reports what went wrong
+        pass
+    finally:
+        if env is not None:
+            with contextlib.suppress(Exception):
+                env.close()
+    _WARMED[task.policy.name] = time.perf_counter() - t0
+    return _WARMED[task.policy.name]
 
 
 def make_env(entry_point: str, config: Any, render_mode: str | None = None) -> Any:
@@ -109,13 +148,14 @@ def run_episode(
     Returns:
         The :class:`EpisodeResult`; a crash yields failure rows with ``status="error"``.
     """
+    warm_up_s = warm_up_policy(task)
     wall0 = time.perf_counter()
     cfg = load_config(task.env_config)
     dt, t_max = cfg.physics.dt, cfg.max_cycles * cfg.physics.dt
     agents = [f"robot_{i}" for i in range(cfg.n_robots)]
     base = {"scenario": task.scenario, "policy": task.policy.name, "seed": task.seed}
     base |= {"n_robots": cfg.n_robots, "mode": cfg.tasks.mode}
-    result = EpisodeResult(task.key, [])
+    result = EpisodeResult(task.key, [], warm_up_s=warm_up_s)
     env = None
     try:
         env = make_env(task.env_entry_point, cfg, "rgb_array" if render else None)
@@ -397,14 +437,21 @@ def run_experiment(
     ]  # fmt: skip
     skipped = len(exp.scenarios) * len(exp.policies) * len(seeds) - len(tasks)
     started, t0 = time.strftime("%Y-%m-%dT%H:%M:%S%z"), time.perf_counter()
+    warm_up: dict[str, float] = {}
+
+    def on_result(res: EpisodeResult) -> None:
+        save_arrays(folder, res)
+        if res.warm_up_s:
+            warm_up[res.key[1]] = warm_up.get(res.key[1], 0.0) + res.warm_up_s
+
     n = execute(
         tasks, store, workers=workers or exp.workers, backend=backend, address=address,
-        limit=limit, on_result=lambda r: save_arrays(folder, r), progress=progress,
+        limit=limit, on_result=on_result, progress=progress,
     )  # fmt: skip
     meta["runs"].append({
         "started": started, "wall_s": time.perf_counter() - t0, "episodes_run": n,
         "episodes_skipped": skipped, "workers": workers or exp.workers, "backend": backend,
-        "argv": sys.argv,
+        "argv": sys.argv, "warm_up_s": warm_up,
     })  # fmt: skip
     rep.write_json_atomic(meta_path, meta)
     outcome = RunOutcome(folder, n, skipped)
