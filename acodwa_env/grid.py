@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -302,19 +303,30 @@ class OccupancyGrid:
         raise PlanningError(f"no path from {start} to {goal}: the goal is enclosed")
 
     def reachable_from(self, start: Cell) -> NDArray[np.bool_]:
-        """Boolean mask (height, width) of cells reachable from ``start``."""
-        mask = np.zeros(self.occupied.shape, dtype=bool)
+        """Boolean mask (height, width) of cells reachable from ``start`` (8-connected)."""
         if not self.is_free(start):
-            return mask
-        stack = [start]
-        mask[start[1], start[0]] = True
-        while stack:
-            c = stack.pop()
-            for n, _ in self.neighbours(c):
-                if not mask[n[1], n[0]]:
-                    mask[n[1], n[0]] = True
-                    stack.append(n)
-        return mask
+            return np.zeros(self.occupied.shape, dtype=bool)
+        flat = reachable_flat(self.neighbour_table(), start[1] * self.width + start[0])
+        return flat.reshape(self.occupied.shape)
+
+
+def reachable_flat(table: NDArray[np.int64], start: int) -> NDArray[np.bool_]:
+    """Flat mask of the cells reachable from flat index ``start`` over a neighbour table (BFS).
+
+    Args:
+        table: a :meth:`OccupancyGrid.neighbour_table` (-1 for a move that is not allowed).
+        start: the start's flat index ``iy * width + ix``.
+    """
+    seen = np.zeros(table.shape[0], dtype=bool)
+    seen[start] = True
+    todo = deque([start])
+    rows = table.tolist()
+    while todo:
+        for j in rows[todo.popleft()]:
+            if j >= 0 and not seen[j]:
+                seen[j] = True
+                todo.append(j)
+    return seen
 
 
 @dataclass(frozen=True)

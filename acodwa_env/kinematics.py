@@ -22,19 +22,6 @@ from numpy.typing import ArrayLike, NDArray
 _W_EPS = 1e-6
 
 
-def wrap_angle(angle: ArrayLike) -> NDArray[np.float64] | float:
-    """Wraps angles to [-π, π).
-
-    Args:
-        angle: Angle(s) in radians.
-
-    Returns:
-        The wrapped angle(s), same shape as the input.
-    """
-    a = (np.asarray(angle, dtype=np.float64) + np.pi) % (2.0 * np.pi) - np.pi
-    return float(a) if a.ndim == 0 else a
-
-
 def unicycle_step(
     x: ArrayLike, y: ArrayLike, theta: ArrayLike, v: ArrayLike, w: ArrayLike, dt: float
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:

@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from acodwa_env.errors import PlanningError
+from acodwa_env.geometry import as_points, resample_polyline, wrap_angles
 from acodwa_env.grid import OccupancyGrid
 
 #: Defaults of ALGORITHMS.md §4.3 (metres and degrees).
@@ -41,20 +42,6 @@ DEBOUNCE_TIME = 0.2
 #: §4.7: plateau length of the stagnation iteration and the convergence tolerance.
 STAGNATION_WINDOW = 50
 CONVERGENCE_TOL = 1e-9
-
-
-def wrap_angle(a: ArrayLike) -> NDArray[np.float64]:
-    """Wraps angles to [-π, π)."""
-    return (np.asarray(a, dtype=np.float64) + math.pi) % (2 * math.pi) - math.pi
-
-
-def _points(xy: ArrayLike) -> NDArray[np.float64]:
-    p = np.asarray(xy, dtype=np.float64)
-    if p.ndim != 2 or p.shape[1] < 2:
-        raise ValueError(f"expected an (n, 2) or (n, 3) array of points, got shape {p.shape}")
-    if not np.all(np.isfinite(p[:, :2])):
-        raise ValueError("trajectory holds NaN or inf positions; record finite poses only")
-    return p[:, :2]
 
 
 # ---------------------------------------------------------------------------- collisions (§4.1)
@@ -116,22 +103,6 @@ def near_misses(
 
 
 # ---------------------------------------------------------------------------- path length (§4.2)
-def path_length(xy: ArrayLike) -> float:
-    """Executed length L = Σ‖p_{k+1} − p_k‖ of an (n, 2|3) pose array, m."""
-    p = _points(xy)
-    if len(p) < 2:
-        return 0.0
-    return float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)))
-
-
-def grid_path_length(cells: ArrayLike, resolution: float = 1.0) -> float:
-    """Length of a grid path: Σ edge lengths (1 or √2) × cell size, m."""
-    c = np.asarray(cells, dtype=np.float64).reshape(-1, 2)
-    if len(c) < 2:
-        return 0.0
-    return float(np.sum(np.linalg.norm(np.diff(c, axis=0), axis=1)) * resolution)
-
-
 def optimal_length(
     grid: OccupancyGrid,
     start: Sequence[float],
@@ -172,20 +143,6 @@ def grid_turns(cells: ArrayLike) -> int:
     return int(np.count_nonzero(np.any(d[1:] != d[:-1], axis=1)))
 
 
-def resample_polyline(xy: ArrayLike, step: float = RESAMPLE_STEP) -> NDArray[np.float64]:
-    """Points every ``step`` metres of arc length along a polyline, the end point included."""
-    p = _points(xy)
-    if len(p) < 2:
-        return p.copy()
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
-    if s[-1] <= 0:
-        return p[:1].copy()
-    targets = np.arange(0.0, s[-1], step)
-    if s[-1] - targets[-1] > 1e-9:
-        targets = np.append(targets, s[-1])
-    return np.stack([np.interp(targets, s, p[:, 0]), np.interp(targets, s, p[:, 1])], axis=1)
-
-
 def _segment_distance(p: NDArray[np.float64], a: NDArray[np.float64], b: NDArray[np.float64]):
     ab = b - a
     denom = float(ab @ ab)
@@ -197,7 +154,7 @@ def _segment_distance(p: NDArray[np.float64], a: NDArray[np.float64], b: NDArray
 
 def rdp(xy: ArrayLike, epsilon: float = RDP_EPSILON) -> NDArray[np.float64]:
     """Ramer–Douglas–Peucker simplification (point-to-segment distance, iterative)."""
-    p = _points(xy)
+    p = as_points(xy)
     n = len(p)
     if n < 3:
         return p.copy()
@@ -242,7 +199,7 @@ def polyline_heading_changes(
     Consecutive vertices joined by a segment shorter than ``merge_length`` whose Δψ have the same
     sign are summed into one change.
     """
-    v = _points(vertices)
+    v = as_points(vertices)
     seg = np.diff(v, axis=0)
     lengths = np.linalg.norm(seg, axis=1)
     nz = lengths > 1e-12
@@ -250,7 +207,7 @@ def polyline_heading_changes(
     if len(seg) < 2:
         return np.zeros(0)
     psi = np.arctan2(seg[:, 1], seg[:, 0])
-    dpsi = wrap_angle(np.diff(psi))
+    dpsi = wrap_angles(np.diff(psi))
     arc = np.cumsum(lengths)[:-1]  # arc-length position of each interior vertex
     real = np.abs(dpsi) > 1e-9  # collinear vertices are no vertices
     dpsi, arc = dpsi[real], arc[real]
@@ -285,7 +242,7 @@ def in_place_rotations(
     if len(q) < 2:
         return 0
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(q[:, :2], axis=0), axis=1))])
-    h = np.concatenate([[0.0], np.cumsum(wrap_angle(np.diff(q[:, 2])))])
+    h = np.concatenate([[0.0], np.cumsum(wrap_angles(np.diff(q[:, 2])))])
     thr = math.radians(threshold_deg)
     count, i, n = 0, 0, len(q)
     while i < n - 1:
@@ -327,7 +284,7 @@ def trajectory_turns(
         The :class:`TurnStats`.
     """
     q = np.asarray(poses, dtype=np.float64)
-    p = _points(q)
+    p = as_points(q)
     rotations = in_place_rotations(q, threshold_deg=threshold_deg) if q.shape[1] >= 3 else 0
     if len(p) == 0:
         return TurnStats(0, rotations, 0.0, 0)

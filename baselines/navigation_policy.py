@@ -32,8 +32,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from acodwa_env.errors import ConfigError, PlanningError
+from acodwa_env.geometry import wrap_angles
 from acodwa_env.grid import Cell, OccupancyGrid
 from acodwa_env.kinematics import DriveLimits, encode_action
+from acodwa_env.metrics import convergence_iteration
 from acodwa_env.policy import EpisodeContext
 from baselines.global_planners.base import GlobalPlanner, PlanResult
 from baselines.global_planners.postprocess import prune_line_of_sight
@@ -66,16 +68,6 @@ class LocalController(Protocol):
         ...
 
 
-def convergence_iteration(trace: NDArray[np.float64]) -> int | None:
-    """First (1-based) iteration at which the best-so-far cost reaches its final value (§4.7)."""
-    t = np.asarray(trace, dtype=np.float64)
-    finite = np.isfinite(t)
-    if not finite.any():
-        return None
-    final = t[finite][-1]
-    return int(np.argmax(finite & (t <= final + 1e-9))) + 1
-
-
 def speed_cap(
     position: NDArray[np.float64],
     goal: NDArray[np.float64],
@@ -102,7 +94,7 @@ def speed_cap(
         seg = np.diff(path, axis=0)
         length = np.hypot(seg[:, 0], seg[:, 1])
         heading = np.arctan2(seg[:, 1], seg[:, 0])
-        turn = np.abs((np.diff(heading) + np.pi) % (2 * np.pi) - np.pi)
+        turn = np.abs(wrap_angles(np.diff(heading)))
         dist = np.cumsum(length)[:-1]
         sharp = (turn >= math.radians(30)) & (length[:-1] > 1e-6)
         if sharp.any():

@@ -8,7 +8,10 @@ import numpy as np
 import pytest
 
 from acodwa_env.errors import ConfigError, PlanningError
+from acodwa_env.geometry import path_length
 from acodwa_env.layouts import load_layout, parse_ascii
+from acodwa_env.metrics import convergence_iteration, stagnation_iteration
+from acodwa_env.metrics import grid_turns as count_turns
 from baselines.global_planners import (
     GLOBAL_PLANNERS,
     AntColonyPlanner,
@@ -19,14 +22,10 @@ from baselines.global_planners import (
 from baselines.global_planners.aco_reference import shortcut_path
 from baselines.global_planners.postprocess import (
     adjust_nodes,
-    convergence_iteration,
-    count_turns,
-    path_length,
     postprocess_path,
     prune_line_of_sight,
     segment_clearance,
     smooth_chaikin,
-    stagnation_iteration,
     validate_grid_path,
 )
 

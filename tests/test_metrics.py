@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from acodwa_env import geometry
 from acodwa_env import metrics as m
 from acodwa_env.grid import OccupancyGrid
 from baselines.evaluation.recorder import AgentTrack, plan_fields, robot_row
@@ -51,12 +52,12 @@ def test_near_misses_debounced_and_contact_excluded():
 # ---------------------------------------------------------------- path length
 def test_path_length_and_grid_length():
     poses = polyline_poses([(0, 0), (3, 0), (3, 4)])
-    assert m.path_length(poses) == pytest.approx(7.0)
-    assert m.grid_path_length([(0, 0), (1, 1), (2, 1)], resolution=0.5) == pytest.approx(
+    assert geometry.path_length(poses) == pytest.approx(7.0)
+    assert geometry.path_length([(0, 0), (1, 1), (2, 1)], 0.5) == pytest.approx(
         0.5 * (math.sqrt(2) + 1)
     )
     with pytest.raises(ValueError, match="NaN"):
-        m.path_length([[0, 0], [np.nan, 1]])
+        geometry.path_length([[0, 0], [np.nan, 1]])
 
 
 def test_optimal_length_on_grid_with_wall():
@@ -142,7 +143,7 @@ def test_rdp_keeps_corners_and_drops_collinear_points():
     pts = np.array([[0, 0], [1, 0], [2, 0], [2, 1], [2, 2]], float)
     out = m.rdp(pts, 0.15)
     np.testing.assert_allclose(out, [[0, 0], [2, 0], [2, 2]])
-    res = m.resample_polyline(pts, 0.1)
+    res = geometry.resample_polyline(pts, 0.1)
     assert len(res) == 41 and np.allclose(res[-1], [2, 2])
 
 

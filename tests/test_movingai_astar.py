@@ -7,10 +7,11 @@ import time
 import numpy as np
 import pytest
 
+from acodwa_env.geometry import path_length
 from acodwa_env.grid import OccupancyGrid
 from acodwa_env.layouts import load_layout, load_movingai_scen, packaged_file, read_movingai_map
 from baselines.global_planners import AStarPlanner
-from baselines.global_planners.postprocess import path_length, validate_grid_path
+from baselines.global_planners.postprocess import validate_grid_path
 
 CASES = [
     ("warehouse-10-20-10-2-1", "warehouse-10-20-10-2-1-random-1"),

@@ -9,6 +9,7 @@ from test_dwa import make_context, open_context
 import acodwa_env
 from acodwa_env.errors import ConfigError, PlanningError
 from acodwa_env.kinematics import decode_action
+from acodwa_env.metrics import convergence_iteration
 from acodwa_env.policy import Policy, RandomPolicy
 from baselines.local_controllers.obstacles import (
     ObstacleSource,
@@ -19,7 +20,7 @@ from baselines.local_controllers.obstacles import (
 from baselines.local_controllers.scan import static_distance_field, synthetic_scan
 from baselines.local_controllers.static_gap import gap_heuristic_weight, static_gap_danger
 from baselines.local_controllers.traffic import TrafficRules
-from baselines.navigation_policy import convergence_iteration, speed_cap
+from baselines.navigation_policy import speed_cap
 from baselines.registry import available_policies, make_policy, resolve
 
 POLICIES = ["aco_dwa", "aco_dwa_fixed", "aco_dwa_camera", "astar_dwa", "aco", "ga", "dwa", "random"]

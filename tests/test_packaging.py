@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -44,9 +45,12 @@ def test_every_package_folder_is_listed_in_pyproject():
 @pytest.mark.slow
 def test_wheel_installs_outside_the_repository_and_runs_the_example(tmp_path):
     """Build a wheel, install it into a venv in a temporary folder, run the planner example."""
+    src = tmp_path / "src"  # a copy, so the build leaves nothing in the checkout
+    skip = (".venv", ".git", "build", "dist", "results", "runs", "__pycache__", "*.egg-info")
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(*skip))
     wheels = tmp_path / "wheels"
     subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(wheels), str(ROOT)],
+        [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(wheels), str(src)],
         check=True,
     )
     (wheel,) = wheels.glob("acodwa_env-*.whl")

@@ -27,6 +27,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from acodwa_env.config import EnvConfig
+from acodwa_env.geometry import wrap_angles
 from acodwa_env.grid import OccupancyGrid
 
 if TYPE_CHECKING:
@@ -105,7 +106,7 @@ class ObservationBuilder:
             One dict (or flat array) per index, inside :attr:`space`.
         """
         p = poses[indices]
-        th = (p[:, 2] + math.pi) % (2 * math.pi) - math.pi
+        th = wrap_angles(p[:, 2])
         th = np.where(th >= math.pi, -math.pi, th)
         c, s = np.cos(th), np.sin(th)
         d = goals[indices] - p[:, :2]

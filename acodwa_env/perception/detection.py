@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from acodwa_env.errors import ConfigError
+from acodwa_env.geometry import wrap_angle
 from acodwa_env.layouts.loaders import Layout
 from acodwa_env.perception.config import CameraConfig, LightingConfig, PipelineConfig, make_config
 from acodwa_env.perception.scene import CLASS_SIZES, CLASSES
@@ -525,7 +526,7 @@ def encode_detections(
     kept = sorted((d for d in detections if d.distance <= max_range), key=lambda d: d.distance)
     for i, d in enumerate(kept[:n_slots]):
         out[i, 0] = d.distance
-        out[i, 1] = (d.bearing + math.pi) % (2 * math.pi) - math.pi
+        out[i, 1] = wrap_angle(d.bearing)
         if d.class_name in CLASSES:
             out[i, 2 + CLASSES.index(d.class_name)] = 1.0
         out[i, -1] = 1.0

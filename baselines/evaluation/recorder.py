@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from acodwa_env import metrics as m
+from acodwa_env.geometry import path_length
 from baselines.evaluation.experiment import ResultsCorruptError
 
 COLLISION_TYPES = ("robot", "static", "obstacle")
@@ -288,8 +290,6 @@ def _lookup(stats: Mapping[str, Any], *names: str) -> Any:
 
 def plan_fields(stats: Mapping[str, Any] | None) -> dict[str, Any]:
     """Planning metrics from a policy's ``stats()`` (keys documented in docs/evaluation.md)."""
-    from acodwa_env import metrics as m
-
     out: dict[str, Any] = {}
     if not stats:
         return out
@@ -336,8 +336,6 @@ def robot_row(
     stats: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Metrics of one robot-episode (ALGORITHMS.md §4), as one CSV row (without the keys)."""
-    from acodwa_env import metrics as m
-
     poses = np.stack(track.poses)
     arrival = m.first_arrival_index(track.reached)
     success = arrival is not None
@@ -350,7 +348,7 @@ def robot_row(
         any_contact |= np.asarray(track.in_contact[t], dtype=bool)
     duration = float(track.times[-1]) if len(track.times) > 1 else 0.0
     upto = poses[: arrival + 2] if success else poses
-    l_exec = m.path_length(upto)
+    l_exec = path_length(upto)
     l_star = m.optimal_length(grid, start, goal, inflation=inflation)
     turns = m.trajectory_turns(upto)
     clear = np.asarray(track.min_clearance, dtype=np.float64)
@@ -371,7 +369,7 @@ def robot_row(
         "near_misses": m.near_misses(clear, any_contact, dt),
         "min_clearance": float(np.min(clear)) if clear.size else math.nan,
         "path_length": l_exec,
-        "path_length_total": m.path_length(poses),
+        "path_length_total": path_length(poses),
         "optimal_length": l_star,
         "path_ratio": l_exec / l_star if success and l_star > 0 else math.nan,
         "final_goal_distance": math.hypot(poses[-1, 0] - goal[0], poses[-1, 1] - goal[1]),

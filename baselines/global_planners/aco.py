@@ -34,15 +34,11 @@ from numpy.typing import NDArray
 
 from acodwa_env.errors import PlanningError
 from acodwa_env.grid import MOVES, Cell, OccupancyGrid
+from acodwa_env.metrics import convergence_iteration, grid_turns, stagnation_iteration
 from baselines.global_planners.aco_reference import aco_reference
 from baselines.global_planners.astar import check_task
 from baselines.global_planners.base import PlanResult, register_global_planner
 from baselines.global_planners.params import require, require_choice, require_int, require_number
-from baselines.global_planners.postprocess import (
-    convergence_iteration,
-    count_turns,
-    stagnation_iteration,
-)
 
 HEURISTICS = ("edge", "goal", "edge_goal")
 DEPOSITS = ("cycle", "quantity")
@@ -406,7 +402,7 @@ class AntColonyPlanner:
                 "convergence_iteration": k_conv,
                 "stagnation_iteration": stagnation_iteration(trace, 50),
                 "ant_success_rate": n_success / (k * p["n_ants"]),
-                "turns": count_turns(cells),
+                "turns": grid_turns(cells),
                 "time_to_convergence": wall * (k_conv or k) / k,
                 "backend": p["backend"],
             },

@@ -13,29 +13,14 @@ ACO (eqs 11-13) and GA in evaluation, and serves as the L* of the SPL-style leng
 from __future__ import annotations
 
 import time
-from collections import deque
 
 import numpy as np
 from numpy.typing import NDArray
 
 from acodwa_env.errors import PlanningError
-from acodwa_env.grid import Cell, OccupancyGrid
+from acodwa_env.grid import Cell, OccupancyGrid, reachable_flat
+from acodwa_env.metrics import grid_turns
 from baselines.global_planners.base import PlanResult, register_global_planner
-from baselines.global_planners.postprocess import count_turns
-
-
-def reachable(nbr: NDArray[np.int64], start: int) -> NDArray[np.bool_]:
-    """Flat mask of the cells reachable from ``start`` over the neighbour table (BFS)."""
-    seen = np.zeros(nbr.shape[0], dtype=bool)
-    seen[start] = True
-    todo = deque([start])
-    rows = nbr.tolist()
-    while todo:
-        for j in rows[todo.popleft()]:
-            if j >= 0 and not seen[j]:
-                seen[j] = True
-                todo.append(j)
-    return seen
 
 
 def check_task(grid: OccupancyGrid, start: Cell, goal: Cell, nbr: NDArray[np.int64]) -> None:
@@ -46,7 +31,7 @@ def check_task(grid: OccupancyGrid, start: Cell, goal: Cell, nbr: NDArray[np.int
                 f"{name} cell {c} is blocked or outside the {grid.width}x{grid.height} grid; "
                 "choose a free cell"
             )
-    if not reachable(nbr, start[1] * grid.width + start[0])[goal[1] * grid.width + goal[0]]:
+    if not reachable_flat(nbr, start[1] * grid.width + start[0])[goal[1] * grid.width + goal[0]]:
         raise PlanningError(f"no path from {start} to {goal}: the goal is enclosed")
 
 
@@ -92,5 +77,5 @@ class AStarPlanner:
             mean_trace=np.array([length], dtype=np.float64),
             iterations=1,
             wall_time=wall,
-            info={"turns": count_turns(cells), "convergence_iteration": 1},
+            info={"turns": grid_turns(cells), "convergence_iteration": 1},
         )

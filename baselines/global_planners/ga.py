@@ -32,17 +32,13 @@ import numpy as np
 from numba import njit
 
 from acodwa_env.errors import PlanningError
+from acodwa_env.geometry import path_length
 from acodwa_env.grid import MOVES, Cell, OccupancyGrid
+from acodwa_env.metrics import convergence_iteration, grid_turns, stagnation_iteration
 from baselines.global_planners.aco import _uniform
 from baselines.global_planners.astar import check_task
 from baselines.global_planners.base import PlanResult, register_global_planner
 from baselines.global_planners.params import require_int, require_number
-from baselines.global_planners.postprocess import (
-    convergence_iteration,
-    count_turns,
-    path_length,
-    stagnation_iteration,
-)
 
 
 @njit(cache=True)
@@ -397,7 +393,7 @@ class GeneticPlanner:
             info={
                 "convergence_iteration": k_conv,
                 "stagnation_iteration": stagnation_iteration(trace, 50),
-                "turns": count_turns(cells),
+                "turns": grid_turns(cells),
                 "fitness": float(trace[-1]),
                 "time_to_convergence": wall * (k_conv or k) / k,
             },

@@ -28,44 +28,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from acodwa_env.errors import ConfigError, PlanningError
+from acodwa_env.geometry import resample_polyline, wrap_angles
 from acodwa_env.grid import DistanceField, OccupancyGrid
-
-
-def path_length(points: ArrayLike, resolution: float = 1.0) -> float:
-    """Length of a polyline (ALGORITHMS §4.2).
-
-    Args:
-        points: (n, 2) cells or world points.
-        resolution: factor applied to the length (metres per cell for cell paths, 1 for metres).
-
-    Returns:
-        Σ ‖p_{k+1} − p_k‖ · resolution.
-    """
-    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    if len(p) < 2:
-        return 0.0
-    return float(np.hypot(*np.diff(p, axis=0).T).sum() * resolution)
-
-
-def count_turns(cells: ArrayLike) -> int:
-    """Number of turns of a grid path (ALGORITHMS §4.3).
-
-    A turn is an interior node where the move direction (dx, dy) changes; any change counts,
-    45° included, and a U-turn counts once. Repeated consecutive cells are ignored.
-
-    Args:
-        cells: (n, 2) integer cells, start to goal.
-
-    Returns:
-        The number of direction changes.
-    """
-    c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
-    d = np.diff(c, axis=0)
-    d = d[np.any(d != 0, axis=1)]
-    if len(d) < 2:
-        return 0
-    d = d // np.maximum(np.abs(d).max(axis=1, keepdims=True), 1)
-    return int(np.any(d[1:] != d[:-1], axis=1).sum())
 
 
 def total_turning_angle(points: ArrayLike) -> float:
@@ -76,7 +40,7 @@ def total_turning_angle(points: ArrayLike) -> float:
     if len(d) < 2:
         return 0.0
     psi = np.arctan2(d[:, 1], d[:, 0])
-    dpsi = (np.diff(psi) + math.pi) % (2 * math.pi) - math.pi
+    dpsi = wrap_angles(np.diff(psi))
     return float(np.abs(dpsi).sum())
 
 
@@ -280,27 +244,6 @@ def smooth_chaikin(
     return resample_polyline(p, spacing) if spacing is not None else p
 
 
-def resample_polyline(points: ArrayLike, spacing: float) -> NDArray[np.float64]:
-    """Resamples a polyline by arc length every ``spacing`` metres (end point kept).
-
-    Args:
-        points: (n, 2) polyline.
-        spacing: sample spacing, metres (> 0).
-
-    Returns:
-        The dense polyline.
-    """
-    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    seg = np.hypot(*np.diff(p, axis=0).T)
-    keep = np.concatenate([[True], seg > 1e-12])
-    p = p[keep]
-    if len(p) < 2:
-        return p.copy()
-    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
-    t = np.append(np.arange(0.0, s[-1], spacing), s[-1])
-    return np.stack([np.interp(t, s, p[:, 0]), np.interp(t, s, p[:, 1])], axis=1)
-
-
 def postprocess_path(
     grid: OccupancyGrid,
     cells: ArrayLike,
@@ -338,20 +281,3 @@ def postprocess_path(
         min_clearance=0.3 * grid.resolution,
         spacing=spacing,
     )
-
-
-def convergence_iteration(trace: NDArray[np.float64]) -> int | None:
-    """k_conv = min{k : C*(k) ≤ C*(K) + 1e-9}, 1-based (ALGORITHMS §4.7); None if never finite."""
-    t = np.asarray(trace, dtype=np.float64)
-    if len(t) == 0 or not np.isfinite(t[-1]):
-        return None
-    return int(np.argmax(t <= t[-1] + 1e-9)) + 1
-
-
-def stagnation_iteration(trace: NDArray[np.float64], window: int = 50) -> int | None:
-    """First k (1-based) after which C*(k) stays unchanged for ``window`` iterations (§4.7)."""
-    t = np.asarray(trace, dtype=np.float64)
-    for k in range(len(t) - window):
-        if np.isfinite(t[k]) and np.all(np.abs(t[k : k + window + 1] - t[k]) <= 1e-9):
-            return k + 1
-    return None

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from acodwa_env.errors import ConfigError
+from acodwa_env.geometry import wrap_angles
 from acodwa_env.grid import DistanceField
 from acodwa_env.kinematics import DriveLimits
 
@@ -368,7 +369,7 @@ class HeadingCritic:
             tx = np.where(on_path, carrot[:, 0], tx)
             ty = np.where(on_path, carrot[:, 1], ty)
         bearing = np.arctan2(ty - py, tx - px)
-        err = (bearing - psi + np.pi) % (2 * np.pi) - np.pi
+        err = wrap_angles(bearing - psi)
         return np.pi - np.abs(err)
 
 

@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
 from acodwa_env.errors import ConfigError
+from acodwa_env.geometry import wrap_angles
 from acodwa_env.grid import DistanceField, OccupancyGrid
 
 _FIELD_CACHE: weakref.WeakKeyDictionary[OccupancyGrid, dict[float, DistanceField]] = (
@@ -226,7 +227,7 @@ def cluster_obstacles(
     if backend != "python":
         raise ConfigError(f"backend must be 'numba' or 'python', got {backend!r}")
     ang = np.asarray(scan.angles)
-    wrapped = (ang + math.pi) % (2 * math.pi) - math.pi
+    wrapped = wrap_angles(ang)
     order = np.argsort(wrapped, kind="stable")
     inside = np.abs(wrapped[order]) <= 0.5 * fov + 1e-9
     order = order[inside]
@@ -374,7 +375,7 @@ def _ray_order(
     key = (angles.tobytes(), float(fov))
     hit = _ORDER_CACHE.get(key)
     if hit is None:
-        wrapped = (angles + math.pi) % (2 * math.pi) - math.pi
+        wrapped = wrap_angles(angles)
         order = np.argsort(wrapped, kind="stable")
         order = order[np.abs(wrapped[order]) <= 0.5 * fov + 1e-9]
         if len(_ORDER_CACHE) > 64:
