@@ -21,12 +21,16 @@ from acodwa_env.kinematics import DriveLimits
 _M = TypeVar("_M", bound=BaseModel)
 
 
-class _Frozen(BaseModel):
-    # NaN/inf are never valid: a NaN reward weight would silently poison every reward.
+class FrozenConfig(BaseModel):
+    """The base of every configuration model: unknown keys are errors, values are frozen.
+
+    NaN and inf are never valid: a NaN reward weight would silently poison every reward.
+    """
+
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
-class RobotConfig(_Frozen):
+class RobotConfig(FrozenConfig):
     """Geometry, mass and drive limits of a handling robot (the paper: 0.7 x 0.5 m, 2 m/s)."""
 
     length: float = Field(0.7, gt=0, le=5, description="footprint length along heading, m")
@@ -54,7 +58,7 @@ class RobotConfig(_Frozen):
         return 0.5 * math.hypot(self.length, self.width)
 
 
-class LidarConfig(_Frozen):
+class LidarConfig(FrozenConfig):
     """Planar range sensor centred on the robot."""
 
     n_rays: int = Field(32, ge=1, le=1024, description="number of rays")
@@ -65,7 +69,7 @@ class LidarConfig(_Frozen):
     noise_std: float = Field(0.0, ge=0, le=1, description="Gaussian range noise, m")
 
 
-class PhysicsConfig(_Frozen):
+class PhysicsConfig(FrozenConfig):
     """Time stepping and contact settings of the pymunk world."""
 
     dt: float = Field(0.1, gt=0, le=1, description="control period, s")
@@ -79,7 +83,7 @@ class PhysicsConfig(_Frozen):
     )
 
 
-class ObstacleConfig(_Frozen):
+class ObstacleConfig(FrozenConfig):
     """Moving obstacles that are not agents: workers (circles) and carts (boxes)."""
 
     n_workers: int = Field(0, ge=0, le=256, description="number of walking workers")
@@ -96,7 +100,7 @@ class ObstacleConfig(_Frozen):
     )
 
 
-class TaskConfig(_Frozen):
+class TaskConfig(FrozenConfig):
     """How robots get starts and goals."""
 
     mode: Literal["single", "handling"] = Field(
@@ -118,7 +122,7 @@ class TaskConfig(_Frozen):
     goal_tolerance: float = Field(0.3, gt=0, le=5, description="arrival radius, m")
 
 
-class RewardConfig(_Frozen):
+class RewardConfig(FrozenConfig):
     """Weights of the named reward terms (see WarehouseEnv's docstring)."""
 
     progress: float = Field(1.0, description="per metre of shortest-path distance gained")
@@ -129,7 +133,7 @@ class RewardConfig(_Frozen):
     time: float = Field(-0.01, description="per control step")
 
 
-class PerceptionConfig(_Frozen):
+class PerceptionConfig(FrozenConfig):
     """Camera obstacle positioning (paper eqs 1-8) added to the observations."""
 
     enabled: bool = Field(False, description="add a 'detections' observation (needs OpenCV)")
@@ -149,7 +153,7 @@ class PerceptionConfig(_Frozen):
     noise: bool = Field(True, description="sensor noise from the episode's noise stream")
 
 
-class EnvConfig(_Frozen):
+class EnvConfig(FrozenConfig):
     """Complete configuration of a :class:`acodwa_env.env.WarehouseEnv`."""
 
     layout: str = Field("paper_30x30", description="packaged layout name or map file path")
@@ -203,6 +207,8 @@ def format_validation_error(
         loc = ".".join(str(p) for p in err["loc"]) or "<root>"
         if err["type"] == "extra_forbidden":
             msg = "unknown key (check the spelling; see the config class for allowed keys)"
+        elif err["type"] == "missing":
+            msg = "required key is missing"
         else:
             msg = f"{err['msg']}; got {err.get('input')!r}"
         lines.append(f"  {loc}: {msg}")

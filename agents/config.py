@@ -22,16 +22,12 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
-from acodwa_env.config import load_model
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+from acodwa_env.config import FrozenConfig, load_model
 
 
-class PolicyKwargs(_Strict):
+class PolicyKwargs(FrozenConfig):
     """``policy_kwargs`` of SB3's ``MlpPolicy`` (the subset that is plain data)."""
 
     net_arch: list[int] = Field([64, 64], description="hidden layer sizes of policy and value")
@@ -40,7 +36,7 @@ class PolicyKwargs(_Strict):
     ortho_init: bool = Field(True, description="orthogonal initialisation")
 
 
-class PPOParams(_Strict):
+class PPOParams(FrozenConfig):
     """PPO hyperparameters, named exactly as ``stable_baselines3.PPO`` names them."""
 
     learning_rate: float = Field(3e-4, gt=0, le=1, description="Adam step size")
@@ -61,7 +57,7 @@ class PPOParams(_Strict):
     policy_kwargs: PolicyKwargs = Field(default_factory=PolicyKwargs)
 
 
-class EvalSettings(_Strict):
+class EvalSettings(FrozenConfig):
     """Periodic evaluation with the project's metrics (deterministic actions)."""
 
     every: int = Field(20_000, ge=1, description="agent-steps between evaluations")
@@ -69,7 +65,7 @@ class EvalSettings(_Strict):
     seed: int = Field(10_000, ge=0, description="seed of the first evaluation episode")
 
 
-class CurriculumStage(_Strict):
+class CurriculumStage(FrozenConfig):
     """One curriculum stage: env overrides used until ``until_timesteps``."""
 
     until_timesteps: int = Field(ge=1, description="the stage ends at this agent-step count")
@@ -78,7 +74,7 @@ class CurriculumStage(_Strict):
     )
 
 
-class DWAWeightsSettings(_Strict):
+class DWAWeightsSettings(FrozenConfig):
     """The ``ppo_dwa`` agent: PPO picks the (l, m, n) weights of an ACO + DWA policy."""
 
     planner: str = Field(
@@ -101,7 +97,7 @@ class DWAWeightsSettings(_Strict):
         return self
 
 
-class TrainConfig(_Strict):
+class TrainConfig(FrozenConfig):
     """A complete training run."""
 
     name: str = Field("run", description="run name (output folder default)")

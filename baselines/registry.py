@@ -22,9 +22,16 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import Field, ValidationError
 
-from acodwa_env.config import deep_merge, parse_overrides, shipped_config, shipped_config_names
+from acodwa_env.config import (
+    FrozenConfig,
+    deep_merge,
+    format_validation_error,
+    parse_overrides,
+    shipped_config,
+    shipped_config_names,
+)
 from acodwa_env.errors import ConfigError
 from acodwa_env.policy import Policy, RandomPolicy
 from baselines.global_planners.base import make_global_planner
@@ -37,18 +44,14 @@ LOCAL_CONTROLLERS = {"dwa": DynamicWindowController, "tracker": PurePursuitTrack
 WEIGHT_ADAPTERS = {"aco_gap": GapPheromoneWeights}
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class ComponentSpec(_Strict):
+class ComponentSpec(FrozenConfig):
     """A registered component and its constructor parameters."""
 
     name: str = Field(description="registry key")
     params: dict[str, Any] = Field(default_factory=dict, description="constructor parameters")
 
 
-class NavigationSpec(_Strict):
+class NavigationSpec(FrozenConfig):
     """Parameters of :class:`~baselines.navigation_policy.NavigationPolicy`."""
 
     lookahead: float = Field(1.5, gt=0, description="target distance along the path, m")
@@ -82,7 +85,7 @@ class NavigationSpec(_Strict):
     )
 
 
-class PlannerConfig(_Strict):
+class PlannerConfig(FrozenConfig):
     """A complete scripted policy."""
 
     policy: Literal["navigation", "random"] = Field("navigation", description="policy kind")
@@ -124,12 +127,7 @@ def load_planner_config(name: str, overrides: dict[str, Any] | None = None) -> P
     try:
         return PlannerConfig.model_validate(data)
     except ValidationError as exc:
-        lines = [f"invalid planner config {path}:"]
-        for err in exc.errors():
-            loc = ".".join(str(p) for p in err["loc"])
-            msg = "unknown key" if err["type"] == "extra_forbidden" else err["msg"]
-            lines.append(f"  {loc}: {msg}; got {err.get('input')!r}")
-        raise ConfigError("\n".join(lines)) from None
+        raise ConfigError(format_validation_error(exc, f" {path}", "planner config")) from None
 
 
 def _construct(kind: str, registry: dict[str, Any], spec: ComponentSpec, **extra: Any) -> Any:

@@ -302,3 +302,13 @@ def test_policies_warm_up_once_per_process_outside_timed_episodes(tmp_path, monk
     run_experiment(experiment(tmp_path), progress=False, report=False)
     meta = json.loads((tmp_path / "run" / "metadata.json").read_text())
     assert set(meta["runs"][-1]["warm_up_s"]) == {"aco_dwa", "aco"}
+
+
+def test_near_misses_use_the_env_threshold():
+    def near(distance):
+        env = TINY_ENV | {"physics": {"near_miss_distance": distance}}
+        res = run_episode(EpisodeTask("open", env, PolicySpec(spec=RANDOM), 3))
+        return sum(r["near_misses"] for r in res.rows)
+
+    assert near(0.0) == 0
+    assert near(2.0) > 0  # the walls of the 10 m floor are within 2 m at the start

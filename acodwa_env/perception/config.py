@@ -18,16 +18,13 @@ import math
 from collections.abc import Mapping
 from typing import Any, TypeVar
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, Field, ValidationError, model_validator
 
+from acodwa_env.config import FrozenConfig, format_validation_error
 from acodwa_env.errors import ConfigError
 
 
-class _Frozen(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class CameraConfig(_Frozen):
+class CameraConfig(FrozenConfig):
     """A forward-looking pinhole camera on a robot, tilted down by ``tilt`` (eqs (1)-(2))."""
 
     width: int = Field(320, ge=64, le=1920, description="image width, pixels")
@@ -87,7 +84,7 @@ class CameraConfig(_Frozen):
         return self.height, self.width
 
 
-class LightingConfig(_Frozen):
+class LightingConfig(FrozenConfig):
     """Lighting of one frame: exposure, response curve, light gradient and cast shadows.
 
     Diffuse shading of faces uses the warehouse's fixed ceiling light (known to the robot's
@@ -116,7 +113,7 @@ class LightingConfig(_Frozen):
     light_azimuth: float = Field(0.7, description="world azimuth of the shadow-casting light, rad")
 
 
-class PipelineConfig(_Frozen):
+class PipelineConfig(FrozenConfig):
     """Parameters of the obstacle-positioning pipeline (eqs (3)-(8))."""
 
     median_ksize: int = Field(3, ge=1, le=9, description="median filter aperture, px (eq 3)")
@@ -204,11 +201,4 @@ def make_config(cls: type[_M], data: Mapping[str, Any] | _M | None = None) -> _M
     try:
         return cls.model_validate(dict(data or {}))
     except ValidationError as exc:
-        lines = [f"invalid {cls.__name__}:"]
-        for err in exc.errors():
-            loc = ".".join(str(p) for p in err["loc"]) or "<root>"
-            msg = err["msg"]
-            if err["type"] == "extra_forbidden":
-                msg = f"unknown key; allowed keys are {sorted(cls.model_fields)}"
-            lines.append(f"  {loc}: {msg}; got {err.get('input')!r}")
-        raise ConfigError("\n".join(lines)) from None
+        raise ConfigError(format_validation_error(exc, "", cls.__name__)) from None

@@ -27,9 +27,15 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import Field, ValidationError, field_validator
 
-from acodwa_env.config import EnvConfig, format_validation_error, load_config, read_yaml_mapping
+from acodwa_env.config import (
+    EnvConfig,
+    FrozenConfig,
+    format_validation_error,
+    load_config,
+    read_yaml_mapping,
+)
 from acodwa_env.errors import AcodwaError, CheckpointError, ConfigError
 from baselines import registry
 
@@ -42,11 +48,7 @@ class ResultsCorruptError(EvaluationError):
     """A results file whose contents do not match its index (truncated, edited, interrupted)."""
 
 
-class _Frozen(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class ScenarioSpec(_Frozen):
+class ScenarioSpec(FrozenConfig):
     """One scenario: an env config and overrides on top of it."""
 
     env: str | dict[str, Any] = Field(description="env config YAML path or an inline mapping")
@@ -55,7 +57,7 @@ class ScenarioSpec(_Frozen):
     )
 
 
-class PolicySpec(_Frozen):
+class PolicySpec(FrozenConfig):
     """One policy: how to build it and the label its results carry."""
 
     spec: str = Field(description="registry name, 'module:attr', or 'ppo:<checkpoint path>'")
@@ -68,14 +70,14 @@ class PolicySpec(_Frozen):
         return self.label or self.spec
 
 
-class SeedRange(_Frozen):
+class SeedRange(FrozenConfig):
     """Seeds base, base+1, ..., base+count-1."""
 
     count: int = Field(ge=1, le=100_000, description="number of seeds")
     base: int = Field(0, ge=0, description="first seed")
 
 
-class VideoSpec(_Frozen):
+class VideoSpec(FrozenConfig):
     """Which episode to render into a video after the sweep."""
 
     scenario: str | None = Field(None, description="scenario name (default: the last one)")
@@ -86,7 +88,7 @@ class VideoSpec(_Frozen):
     format: str = Field("gif", pattern="^(gif|mp4)$", description="gif or mp4")
 
 
-class ExperimentConfig(_Frozen):
+class ExperimentConfig(FrozenConfig):
     """A complete evaluation experiment."""
 
     name: str = Field("experiment", description="experiment name")

@@ -334,8 +334,14 @@ def robot_row(
     t_max: float,
     inflation: float,
     stats: Mapping[str, Any] | None = None,
+    near_miss_distance: float = m.NEAR_MISS_DISTANCE,
+    debounce: float = m.DEBOUNCE_TIME,
 ) -> dict[str, Any]:
-    """Metrics of one robot-episode (ALGORITHMS.md §4), as one CSV row (without the keys)."""
+    """Metrics of one robot-episode (ALGORITHMS.md §4), as one CSV row (without the keys).
+
+    ``near_miss_distance`` and ``debounce`` are the env's ``physics.near_miss_distance`` and
+    ``physics.debounce``, so near misses use the same thresholds as the env's contact events.
+    """
     poses = np.stack(track.poses)
     arrival = m.first_arrival_index(track.reached)
     success = arrival is not None
@@ -366,7 +372,9 @@ def robot_row(
         "contact_fraction": float(np.count_nonzero(any_contact) * dt / duration)
         if duration > 0
         else math.nan,
-        "near_misses": m.near_misses(clear, any_contact, dt),
+        "near_misses": m.near_misses(
+            clear, any_contact, dt, threshold=near_miss_distance, debounce=debounce
+        ),
         "min_clearance": float(np.min(clear)) if clear.size else math.nan,
         "path_length": l_exec,
         "path_length_total": path_length(poses),

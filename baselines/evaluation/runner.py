@@ -192,6 +192,8 @@ def run_episode(
                 t_max=t_max,
                 inflation=0.5 * ctx.robot.width,
                 stats=stats,
+                near_miss_distance=cfg.physics.near_miss_distance,
+                debounce=cfg.physics.debounce,
             )
             row |= base | {"robot": a, "episode_time": rec.steps * dt}
             row["fleet_throughput_per_min"] = 60.0 * fleet_tasks / t_max
