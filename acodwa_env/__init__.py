@@ -51,7 +51,7 @@ def env(config: Any = None, render_mode: str | None = None, **kwargs: Any) -> An
 
 def _register() -> None:
     try:
-        from pettingzoo import register  # type: ignore[attr-defined]
+        from pettingzoo import register
     except ImportError:  # older PettingZoo without a registry
         return
     from pettingzoo import spec

@@ -261,10 +261,10 @@ class OccupancyGrid:
         Raises:
             PlanningError: if start or goal is blocked or no path exists.
         """
-        for name, c in (("start", start), ("goal", goal)):
-            if not self.is_free(c):
+        for name, end in (("start", start), ("goal", goal)):
+            if not self.is_free(end):
                 raise PlanningError(
-                    f"{name} cell {c} is blocked or outside the {self.width}x{self.height} grid; "
+                    f"{name} cell {end} is blocked or outside the {self.width}x{self.height} grid; "
                     "choose a free cell"
                 )
         w = self.width

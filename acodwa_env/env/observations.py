@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from gymnasium import spaces
@@ -134,13 +134,13 @@ class ObservationBuilder:
         goal = np.column_stack([gx, gy]).astype(F32)
         velocity = np.column_stack([v, w]).astype(F32)
         pose = np.column_stack([x, y, th]).astype(F32)
-        out = [
+        out: list[dict[str, NDArray[np.float32]] | NDArray[np.float32]] = [
             {"lidar": lidar[k], "goal": goal[k], "velocity": velocity[k], "pose": pose[k]}
             for k in range(len(indices))
         ]
         if detections is not None:
             for k, i in enumerate(indices):
-                out[k]["detections"] = detections[i]
+                cast(dict[str, NDArray[np.float32]], out[k])["detections"] = detections[i]
         return out
 
 

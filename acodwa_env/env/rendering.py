@@ -10,6 +10,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -169,6 +170,6 @@ def save_video(frames: Sequence[NDArray[np.uint8]], path: str | Path, fps: int =
     if path.suffix.lower() == ".gif":
         imageio.mimsave(path, list(frames), duration=1.0 / fps, loop=0)
     else:
-        even = [f[: f.shape[0] // 2 * 2, : f.shape[1] // 2 * 2] for f in frames]
+        even: list[Any] = [f[: f.shape[0] // 2 * 2, : f.shape[1] // 2 * 2] for f in frames]
         imageio.mimsave(path, even, fps=fps, macro_block_size=1)
     return path

@@ -287,6 +287,7 @@ def _read_pgm(path: Path) -> NDArray[np.uint8]:
         raise LayoutError(f"{path}: damaged PGM header {tokens}") from exc
     if w < 1 or h < 1 or not 0 < maxval < 65536:
         raise LayoutError(f"{path}: PGM size {w}x{h} / maxval {maxval} is invalid")
+    pixels: NDArray[np.integer]
     if magic == b"P5":
         pixels = np.frombuffer(data[pos + 1 : pos + 1 + w * h], dtype=np.uint8)
     elif magic == b"P2":

@@ -141,7 +141,7 @@ class PinholeCamera:
         self, u: ArrayLike, v: ArrayLike
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Image pixels (u, v) to the level view (same focal length and principal point)."""
-        return _apply_h(self.image_to_level, u, v)
+        return _apply_h(np.asarray(self.image_to_level, dtype=np.float64), u, v)
 
     def from_level(
         self, ul: ArrayLike, vl: ArrayLike

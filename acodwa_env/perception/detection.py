@@ -13,7 +13,7 @@ import time
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -126,7 +126,7 @@ class Perception:
     ) -> Any:
         """The simulated camera frame (:class:`~acodwa_env.perception.render.RenderedFrame`)."""
         light = make_config(LightingConfig, lighting)
-        return self.renderer.render(robot_pose, objects, lighting=light, rng=rng)
+        return self.renderer.render(robot_pose, cast(Any, objects), lighting=light, rng=rng)
 
     def detect(self, frame: NDArray[np.uint8], robot_pose: ArrayLike) -> list[Detection]:
         """Runs the whole pipeline on a camera frame taken at ``robot_pose``.

@@ -237,8 +237,8 @@ def equalize(img: NDArray[np.uint8], clip: float = 0.0) -> NDArray[np.uint8]:
         clahe = _CLAHE.get(clip)
         if clahe is None:
             clahe = _CLAHE[clip] = cv2.createCLAHE(clipLimit=clip, tileGridSize=(8, 8))
-        return clahe.apply(img)
-    return cv2.equalizeHist(img)
+        return np.asarray(clahe.apply(img), dtype=np.uint8)
+    return np.asarray(cv2.equalizeHist(img), dtype=np.uint8)
 
 
 _CLAHE: dict[float, Any] = {}  # one CLAHE object per clip limit (creating one costs more)
@@ -297,7 +297,7 @@ def grow_shade(
     cur = shade.astype(np.uint8)
     kernel = np.ones((3, 3), np.uint8)
     for _ in range(steps):
-        nxt = cv2.dilate(cur, kernel) & allowed | cur
+        nxt = np.asarray(cv2.dilate(cur, kernel), dtype=np.uint8) & allowed | cur
         if np.array_equal(nxt, cur):
             break
         cur = nxt
@@ -315,7 +315,7 @@ def clean_mask(
     """
     import cv2
 
-    out = mask
+    out: NDArray[Any] = mask
     if open_ksize > 1:
         out = cv2.morphologyEx(out, cv2.MORPH_OPEN, np.ones((open_ksize, open_ksize), np.uint8))
     if close_ksize > 1:
@@ -362,7 +362,7 @@ def find_blobs(mask: NDArray[np.uint8], min_area: int) -> list[Blob]:
             continue
         sub = np.zeros((h, w), np.uint8)
         cv2.drawContours(sub, [c - np.array([x, y])], -1, 1, thickness=-1)
-        blob = make_blob(sub.astype(bool), x, y, mask.shape, c.reshape(-1, 2))
+        blob = make_blob(sub.astype(bool), x, y, mask.shape, c.reshape(-1, 2).astype(np.int32))
         if blob.area >= min_area:
             blobs.append(blob)
     return blobs
@@ -387,7 +387,7 @@ def make_blob(
         m = m[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
         x, y = x + int(cols[0]), y + int(rows[0])
         cs, _ = cv2.findContours(m.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-        contour = max(cs, key=len).reshape(-1, 2) + np.array([x, y], np.int32)
+        contour = (max(cs, key=len).reshape(-1, 2) + np.array([x, y], np.int32)).astype(np.int32)
     h, w = m.shape
     any_col = m.any(axis=0)
     bottom = np.where(any_col, h - 1 - np.argmax(m[::-1], axis=0), -1) + np.where(any_col, y, 0)

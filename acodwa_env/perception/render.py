@@ -127,7 +127,7 @@ class Renderer:
         self._setup_virtual()
         tex_rng = np.random.default_rng(texture_seed)
         tex = tex_rng.normal(0.0, 1.0, (64, 64)).astype(np.float32)
-        tex = cv2.resize(tex, (256, 256), interpolation=cv2.INTER_CUBIC)
+        tex = np.asarray(cv2.resize(tex, (256, 256), interpolation=cv2.INTER_CUBIC), np.float32)
         self._floor_tex = (0.09 * tex / tex.std()).astype(np.float32)
         self._cache_key: tuple[tuple[float, float, float], str] | None = None
         self._cache: _Static | None = None

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -173,7 +174,7 @@ def as_object_array(objects: ArrayLike | Sequence[Sequence[object]] | None) -> N
     """
     if objects is None:
         return np.zeros((0, 7))
-    rows = list(objects) if not isinstance(objects, np.ndarray) else objects
+    rows: Any = objects if isinstance(objects, np.ndarray) else list(cast(Any, objects))
     if len(rows) == 0:
         return np.zeros((0, 7))
     out = np.zeros((len(rows), 7))

@@ -76,7 +76,7 @@ def albedo(
         goods = 0.3 + 0.25 * np.mod(np.floor(fu / 0.45) * 7 + np.floor(z / 0.5) * 3, 4) / 3
         return np.where(beam, 0.72, goods)
     if mat == sc.WALL:
-        return 0.66 + 0.05 * (np.mod(fu, 3.0) < 0.1)
+        return np.asarray(0.66 + 0.05 * (np.mod(fu, 3.0) < 0.1), dtype=np.float64)
     if mat == sc.ROBOT:
         rob = np.where(z < 0.07, 0.04, np.where((z > 0.2) & (z < 0.29), 0.92, 0.1))
         return np.where(top, 0.1, rob)

@@ -287,7 +287,7 @@ def _patch_crops(
     if k > 1:
         crop = cv2.resize(crop, PATCH, interpolation=cv2.INTER_AREA)
         mcrop = cv2.resize(mcrop, PATCH, interpolation=cv2.INTER_AREA)
-    return crop, mcrop
+    return np.asarray(crop, dtype=np.uint8), np.asarray(mcrop, dtype=np.uint8)
 
 
 def edge_feature_reference(

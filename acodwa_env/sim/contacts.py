@@ -69,6 +69,7 @@ class ContactTracker:
             return [(ia, 0), (ib, 0)], key
         if ia is None:
             a, b, ia = b, a, ib
+        assert ia is not None, "a robot collision handler saw no robot shape"
         kind = _KIND_OF_TYPE[b.collision_type]
         return [(ia, kind)], (ia, id(b))
 

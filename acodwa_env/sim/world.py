@@ -119,7 +119,7 @@ class World:
     def bodies(self, poses: NDArray[np.float64]) -> NDArray[np.float64]:
         """Rows (x, y, theta, half_length, half_width, kind, owner) of robots and obstacles."""
         spec = self.config.robot
-        rows = [
+        rows: list[tuple[float, ...]] = [
             (poses[i, 0], poses[i, 1], poses[i, 2], spec.length / 2, spec.width / 2, 0.0, i)
             for i, r in enumerate(self.robots)
             if r.in_space

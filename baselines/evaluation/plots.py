@@ -15,6 +15,7 @@ from __future__ import annotations
 import sys
 import traceback
 from collections.abc import Callable, Mapping, Sequence
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -205,7 +206,7 @@ def write_video(
     res = run_episode(task, render=True, max_frames=spec.max_frames)
     if res.error:
         raise RuntimeError(f"the video episode crashed:\n{res.error}")
-    frames = [f for f in res.frames if f is not None and f.ndim == 3]
+    frames: list[Any] = [f for f in res.frames if f is not None and f.ndim == 3]
     if not frames:
         return None
     out = folder / "video"
@@ -240,12 +241,8 @@ def make_all(
         summary = json.loads((folder / "summary.json").read_text())
         attempt("bar charts", lambda: bar_charts(folder, summary))
         for sc in exp.scenarios:
-            attempt(
-                f"trajectories of {sc}", lambda sc=sc: trajectory_plot(folder, sc, labels, seeds[0])
-            )
-            attempt(
-                f"convergence of {sc}", lambda sc=sc: convergence_plot(folder, sc, labels, seeds)
-            )
+            attempt(f"trajectories of {sc}", partial(trajectory_plot, folder, sc, labels, seeds[0]))
+            attempt(f"convergence of {sc}", partial(convergence_plot, folder, sc, labels, seeds))
     if exp.video is not None:
         attempt("video", lambda: write_video(folder, exp, envs, seeds))
     return made

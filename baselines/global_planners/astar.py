@@ -66,7 +66,7 @@ class AStarPlanner:
             PlanningError: if start or goal is blocked or the goal is unreachable.
         """
         t0 = time.perf_counter()
-        path, length = grid.astar(tuple(start), tuple(goal))
+        path, length = grid.astar((int(start[0]), int(start[1])), (int(goal[0]), int(goal[1])))
         wall = time.perf_counter() - t0
         cells = np.asarray(path, dtype=np.int64).reshape(-1, 2)
         return PlanResult(

@@ -366,7 +366,7 @@ class GeneticPlanner:
         nbr = grid.neighbour_table()
         check_task(grid, start, goal, nbr)
         costs = np.array([m[2] for m in MOVES]) * grid.resolution
-        k = p["n_generations"]
+        k = int(p["n_generations"])
         trace, mean_trace = np.empty(k), np.empty(k)
         best = np.empty(3 * nbr.shape[0] + 3, dtype=np.int64)
         n = _ga_kernel(

@@ -21,7 +21,7 @@ def require_int(**values: Any) -> None:
     """Raises ConfigError unless every value is an integer > 0 (naming the first bad one)."""
     for name, v in values.items():
         require(
-            isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v > 0,
+            bool(isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v > 0),
             f"{name} must be an integer > 0, got {v!r}",
         )
 

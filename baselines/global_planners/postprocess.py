@@ -60,7 +60,8 @@ def validate_grid_path(
     c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
     if len(c) == 0:
         raise PlanningError("empty path: a path needs at least its start cell")
-    for k, cell in enumerate(map(tuple, c.tolist())):
+    for k, (ix, iy) in enumerate(c.tolist()):
+        cell = (int(ix), int(iy))
         if not grid.is_free(cell):
             raise PlanningError(f"path node {k} {cell} is blocked or outside the grid")
     for k in range(len(c) - 1):
