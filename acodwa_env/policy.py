@@ -59,6 +59,28 @@ class Policy(Protocol):
         ...
 
 
+@runtime_checkable
+class ReportsStats(Protocol):
+    """Capability: a policy that reports what it planned (docs/evaluation.md, planning metrics).
+
+    Keys the evaluation reads, each optional: ``cells``/``plan_cells``, ``length``/
+    ``plan_length``, ``trace``, ``wall_time``, ``convergence_iteration``, ``step_times``.
+    """
+
+    def stats(self) -> Mapping[str, Any]:
+        """The episode's planning statistics so far."""
+        ...
+
+
+@runtime_checkable
+class DrawsOverlay(Protocol):
+    """Capability: a policy that shows its plan in the render (``env.set_overlay``)."""
+
+    def overlay(self) -> Mapping[str, Any] | None:
+        """``{"polylines": [...], "markers": [...]}`` in world coordinates, or None."""
+        ...
+
+
 class RandomPolicy:
     """Uniform random actions from a seeded generator (the floor of every comparison)."""
 

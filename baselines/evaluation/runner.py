@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from acodwa_env.config import load_config
-from acodwa_env.policy import agent_seed
+from acodwa_env.policy import DrawsOverlay, ReportsStats, agent_seed
 from baselines import registry
 from baselines.evaluation import report as rep
 from baselines.evaluation.experiment import (
@@ -129,9 +129,8 @@ def _forward_overlays(env: Any, policies: dict[str, Any]) -> None:
     if setter is None:
         return
     for agent, pol in policies.items():
-        overlay = getattr(pol, "overlay", None)
-        if callable(overlay):
-            data = overlay() or {}
+        if isinstance(pol, DrawsOverlay):
+            data = pol.overlay() or {}
             setter(agent, polylines=data.get("polylines", []), markers=data.get("markers", []))
 
 
@@ -181,8 +180,8 @@ def run_episode(
         fleet_tasks = sum(rec.tracks[a].tasks_completed for a in agents)
         for a in agents:
             ctx = contexts[a]
-            stats_fn = getattr(policies[a], "stats", None)
-            stats = stats_fn() if callable(stats_fn) else None
+            pol = policies[a]
+            stats = pol.stats() if isinstance(pol, ReportsStats) else None
             row = robot_row(
                 rec.tracks[a],
                 start=ctx.start,
