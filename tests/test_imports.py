@@ -17,7 +17,8 @@ PACKAGES = ("acodwa_env", "baselines", "agents")
 # what each layer may not import (module prefixes)
 FORBIDDEN = {
     "acodwa_env": ("baselines", "agents", "torch", "stable_baselines3", "supersuit"),
-    "baselines": ("agents", "torch", "stable_baselines3", "supersuit"),
+    # planners predict with acodwa_env.kinematics, never with the simulator's internals
+    "baselines": ("agents", "torch", "stable_baselines3", "supersuit", "pymunk", "acodwa_env.sim"),
 }
 
 
