@@ -1,0 +1,259 @@
+"""Rolling-horizon prioritized planning for a fleet on the floor-plan grid.
+
+Robots are planned one after another in priority order with space-time A* (Silver 2005,
+cooperative A*); each plan avoids the reservations of the robots planned before it, within a
+rolling window of steps (Li et al. 2021). Every robot's current cell is reserved at the start
+step before anyone plans, so no plan drives into a robot that is standing still. The priority
+is configurable: the robot id, or the task age (the robot whose task started first goes first,
+the low-priority-yields rule of Zhang et al. 2021 that the paper cites).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Literal
+
+from acodwa_env.errors import ConfigError, PlanningError, TaskError
+from acodwa_env.grid import Cell, OccupancyGrid
+from baselines.fleet.space_time import (
+    ReservationTable,
+    distances_to,
+    neighbour_table_4,
+    pair_astar,
+    space_time_astar,
+)
+
+Priority = Literal["robot_id", "task_age"]
+
+
+@dataclass(frozen=True)
+class FleetTask:
+    """What the planner knows of one robot: where it is, where it goes, since when.
+
+    Attributes:
+        cell: the robot's current cell (ix, iy).
+        goal: its goal cell.
+        task_start: the step its current task began (for ``priority="task_age"``).
+    """
+
+    cell: Cell
+    goal: Cell
+    task_start: int = 0
+
+
+class PrioritizedPlanner:
+    """Plans conflict-free (within the window) paths for every robot of a fleet.
+
+    Args:
+        grid: the static floor plan.
+        window: steps with conflict checks (>= 1); plans continue beyond it unchecked.
+        priority: ``"robot_id"`` (lower id first) or ``"task_age"`` (older task first, ties by id).
+        retries: replans in which a robot that found no plan is promoted to the front.
+
+    Raises:
+        ConfigError: for a window < 1 or an unknown priority.
+    """
+
+    def __init__(
+        self,
+        grid: OccupancyGrid,
+        *,
+        window: int = 20,
+        priority: Priority = "task_age",
+        retries: int = 3,
+    ) -> None:
+        if not (isinstance(window, int) and not isinstance(window, bool) and window >= 1):
+            raise ConfigError(f"window must be an integer >= 1 step, got {window!r}")
+        if priority not in ("robot_id", "task_age"):
+            raise ConfigError(f"priority must be 'robot_id' or 'task_age', got {priority!r}")
+        self.grid = grid
+        self.window = window
+        self.priority = priority
+        self.retries = retries
+        self.table = neighbour_table_4(grid)
+        self._dist: dict[int, object] = {}
+        #: robots whose plan had to fall back to waiting in the last call (after the retries)
+        self.fallbacks: list[int] = []
+
+    def order(self, tasks: Mapping[int, FleetTask]) -> list[int]:
+        """The robots in planning order (highest priority first)."""
+        if self.priority == "robot_id":
+            return sorted(tasks)
+        return sorted(tasks, key=lambda r: (tasks[r].task_start, r))
+
+    def plan(self, tasks: Mapping[int, FleetTask], t0: int = 0) -> dict[int, list[Cell]]:
+        """One replan of the whole fleet.
+
+        Args:
+            tasks: robot id -> its :class:`FleetTask`.
+            t0: the current step.
+
+        Returns:
+            robot id -> its cells, one per step from ``t0``.
+
+        Raises:
+            TaskError: if two robots share a cell, or a cell or goal is blocked or unreachable.
+        """
+        w = self.grid.width
+        flat = {r: t.cell[1] * w + t.cell[0] for r, t in tasks.items()}
+        self._check(tasks, flat)
+        order = self.order(tasks)
+        pairs: dict[int, int] = {}
+        best: tuple[list[int], dict[int, list[Cell]]] | None = None
+        for _ in range(self.retries + 1):
+            fallbacks, plans = self._plan_in_order(tasks, flat, order, t0, pairs)
+            if best is None or len(fallbacks) < len(best[0]):
+                best = (fallbacks, plans)
+            if not fallbacks:
+                break
+            # the first robot without a plan is planned jointly with the nearest robot ahead of
+            # it in the order that is not paired yet (a meeting in a corridor)
+            r = fallbacks[0]
+            ahead = [
+                h for h in order[: order.index(r)] if h not in pairs and h not in pairs.values()
+            ]
+            if not ahead:
+                break
+            w = self.grid.width
+            pairs[
+                min(
+                    ahead,
+                    key=lambda h: abs(flat[h] % w - flat[r] % w) + abs(flat[h] // w - flat[r] // w),
+                )
+            ] = r
+        assert best is not None
+        self.fallbacks = best[0]
+        return best[1]
+
+    def _plan_in_order(
+        self,
+        tasks: Mapping[int, FleetTask],
+        flat: Mapping[int, int],
+        order: list[int],
+        t0: int,
+        pairs: Mapping[int, int],
+    ) -> tuple[list[int], dict[int, list[Cell]]]:
+        res = ReservationTable()
+        for r, c in flat.items():
+            res.vertex[(c, t0)] = r
+        fallbacks: list[int] = []
+        plans: dict[int, list[Cell]] = {}
+        for r in order:
+            if r in pairs.values():
+                continue  # planned with its partner
+            if r in pairs and self._plan_pair(tasks, flat, (r, pairs[r]), t0, res, plans):
+                continue
+            if not self._plan_one(tasks, flat, r, t0, res, plans):
+                fallbacks.append(r)
+        for r in pairs.values():
+            if r not in plans and not self._plan_one(tasks, flat, r, t0, res, plans):
+                fallbacks.append(r)  # its partner's joint plan failed, and alone it has none
+        return fallbacks, plans
+
+    def _plan_one(
+        self,
+        tasks: Mapping[int, FleetTask],
+        flat: Mapping[int, int],
+        r: int,
+        t0: int,
+        res: ReservationTable,
+        plans: dict[int, list[Cell]],
+    ) -> bool:
+        """Plans robot ``r`` against ``res``; without a plan it waits in its cell (False)."""
+        w = self.grid.width
+        goal = tasks[r].goal[1] * w + tasks[r].goal[0]
+        ok = True
+        try:
+            path = space_time_astar(
+                self.table, self._distances(goal), res, r, flat[r], goal, t0, self.window
+            )
+            park = path[-1] == goal and len(path) <= self.window + 1
+        except PlanningError:
+            path, park, ok = [flat[r]] * (self.window + 1), False, False
+        res.reserve(r, path, t0, park=park)
+        plans[r] = [(c % w, c // w) for c in path]
+        return ok
+
+    def _plan_pair(
+        self,
+        tasks: Mapping[int, FleetTask],
+        flat: Mapping[int, int],
+        pair: tuple[int, int],
+        t0: int,
+        res: ReservationTable,
+        plans: dict[int, list[Cell]],
+    ) -> bool:
+        w = self.grid.width
+        goals = tuple(tasks[r].goal[1] * w + tasks[r].goal[0] for r in pair)
+        try:
+            paths = pair_astar(
+                self.table,
+                (self._distances(goals[0]), self._distances(goals[1])),
+                res,
+                pair,
+                (flat[pair[0]], flat[pair[1]]),
+                (goals[0], goals[1]),
+                t0,
+                self.window,
+            )
+        except PlanningError:
+            return False
+        for r, path, goal in zip(pair, paths, goals, strict=True):
+            res.reserve(r, path, t0, park=path[-1] == goal and len(path) <= self.window + 1)
+            plans[r] = [(c % w, c // w) for c in path]
+        return True
+
+    def _manhattan(self, a: int, b: int) -> int:
+        w = self.grid.width
+        return abs(a % w - b % w) + abs(a // w - b // w)
+
+    def _distances(self, goal: int):
+        if goal not in self._dist:
+            self._dist[goal] = distances_to(self.table, goal)
+        return self._dist[goal]
+
+    def _check(self, tasks: Mapping[int, FleetTask], flat: Mapping[int, int]) -> None:
+        seen: dict[int, int] = {}
+        for r, c in flat.items():
+            if c in seen:
+                raise TaskError(
+                    f"robots {seen[c]} and {r} are both on cell {tasks[r].cell}; "
+                    "give every robot its own start cell"
+                )
+            seen[c] = r
+        for r, t in tasks.items():
+            for what, cell in (("cell", t.cell), ("goal", t.goal)):
+                if not self.grid.is_free(cell):
+                    raise TaskError(f"robot {r}: {what} {cell} is blocked or off the grid")
+            goal = t.goal[1] * self.grid.width + t.goal[0]
+            if self._distances(goal)[flat[r]] < 0:
+                raise TaskError(f"robot {r}: goal {t.goal} is unreachable from {t.cell}")
+
+
+def find_conflicts(
+    plans: Mapping[int, list[Cell]], horizon: int
+) -> list[tuple[str, int, int, int]]:
+    """Vertex, swap and following conflicts among ``plans`` in their first ``horizon`` steps.
+
+    A plan that ends stays in its last cell. Returns ``(kind, robot_a, robot_b, step)`` tuples.
+    """
+
+    def at(path: list[Cell], t: int) -> Cell:
+        return path[min(t, len(path) - 1)]
+
+    out = []
+    robots = sorted(plans)
+    for t in range(horizon):
+        for i, a in enumerate(robots):
+            for b in robots[i + 1 :]:
+                pa, pb = plans[a], plans[b]
+                if at(pa, t + 1) == at(pb, t + 1):
+                    out.append(("vertex", a, b, t + 1))
+                elif at(pa, t) == at(pb, t + 1) and at(pb, t) == at(pa, t + 1):
+                    out.append(("swap", a, b, t))
+                elif (at(pa, t + 1) == at(pb, t) != at(pa, t)) or (
+                    at(pb, t + 1) == at(pa, t) != at(pb, t)
+                ):
+                    out.append(("following", a, b, t))
+    return out

@@ -1,0 +1,71 @@
+"""The coordinated fleet planner: conflict-free plans, bottlenecks, determinism, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from acodwa_env.errors import ConfigError, TaskError
+from acodwa_env.layouts import load_layout, parse_ascii
+from baselines.fleet import FleetTask, PrioritizedPlanner, find_conflicts
+
+# a 1-cell corridor with one passing bay in the middle
+BAY = parse_ascii("#######\n#.....#\n###.###\n#######").grid
+
+
+def test_head_on_swap_in_a_corridor_with_a_passing_bay_resolves():
+    tasks = {0: FleetTask((1, 2), (5, 2)), 1: FleetTask((5, 2), (1, 2))}
+    plans = PrioritizedPlanner(BAY, window=30, priority="robot_id").plan(tasks)
+    assert plans[0][-1] == (5, 2) and plans[1][-1] == (1, 2)
+    assert not find_conflicts(plans, 40)
+    assert (3, 1) in plans[0] + plans[1]  # one of them waits in the bay
+
+
+def test_without_a_bay_the_swap_is_impossible_and_said():
+    grid = parse_ascii("#######\n#.....#\n#######").grid
+    planner = PrioritizedPlanner(grid, window=10, priority="robot_id")
+    plans = planner.plan({0: FleetTask((1, 1), (5, 1)), 1: FleetTask((5, 1), (1, 1))})
+    assert planner.fallbacks == [1]
+    assert plans[1] == [(5, 1)] * 11  # it waits, and the caller is told
+
+
+def _random_tasks(grid, n, rng):
+    free = grid.free_cells()
+    picks = rng.choice(len(free), size=2 * n, replace=False)
+    cells = [tuple(int(v) for v in free[i]) for i in picks]
+    return {
+        r: FleetTask(cells[r], cells[n + r], task_start=int(rng.integers(0, 50))) for r in range(n)
+    }
+
+
+@pytest.mark.parametrize("priority", ["robot_id", "task_age"])
+def test_sixteen_robots_on_the_paper_site_get_conflict_free_windows(priority):
+    grid = load_layout("paper_30x30").grid
+    planner = PrioritizedPlanner(grid, window=20, priority=priority)
+    for seed in range(5):
+        plans = planner.plan(_random_tasks(grid, 16, np.random.default_rng(seed)))
+        assert not find_conflicts(plans, 20), seed
+        assert not planner.fallbacks
+
+
+def test_the_same_tasks_give_the_same_plans():
+    grid = load_layout("paper_30x30").grid
+    tasks = _random_tasks(grid, 16, np.random.default_rng(3))
+    assert PrioritizedPlanner(grid).plan(tasks) == PrioritizedPlanner(grid).plan(tasks)
+
+
+def test_task_age_puts_the_older_task_first():
+    tasks = {0: FleetTask((1, 1), (2, 2), task_start=9), 1: FleetTask((3, 3), (4, 4), task_start=2)}
+    assert PrioritizedPlanner(BAY, priority="task_age").order(tasks) == [1, 0]
+
+
+def test_bad_input_is_a_clear_error():
+    with pytest.raises(ConfigError, match="window"):
+        PrioritizedPlanner(BAY, window=0)
+    with pytest.raises(TaskError, match="both on cell"):
+        PrioritizedPlanner(BAY).plan({0: FleetTask((1, 2), (5, 2)), 1: FleetTask((1, 2), (2, 2))})
+    with pytest.raises(TaskError, match="blocked"):
+        PrioritizedPlanner(BAY).plan({0: FleetTask((1, 2), (0, 0))})
+    sealed = parse_ascii("#####\n#.#.#\n#####").grid
+    with pytest.raises(TaskError, match="unreachable"):
+        PrioritizedPlanner(sealed).plan({0: FleetTask((1, 1), (3, 1))})
