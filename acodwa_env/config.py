@@ -171,6 +171,11 @@ class EnvConfig(FrozenConfig):
         "obstacle", description="obstacle: robots that arrived stay parked; remove: they vanish"
     )
     terminate_on_collision: bool = Field(False, description="end a robot's episode on contact")
+    fleet_channel: bool = Field(
+        False,
+        description="give policies an explicit channel to share their own data "
+        "(EpisodeContext.fleet, acodwa_env.fleet); off: sensors only, as in the paper",
+    )
     observation: Literal["dict", "flat"] = Field(
         "dict", description="dict observations, or one flat normalised Box for MLP learners"
     )

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from acodwa_env.config import LidarConfig, RobotConfig
+from acodwa_env.fleet import FleetChannel
 from acodwa_env.layouts import Layout
 
 
@@ -33,6 +34,8 @@ class EpisodeContext:
         ray_angles: lidar ray angles in the robot frame, rad, shape (n_rays,).
         dt: control period, s.
         goal_tolerance: arrival radius, m.
+        fleet: the episode's :class:`~acodwa_env.fleet.FleetChannel` when the env config has
+            ``fleet_channel: true``, else None (sensors only).
     """
 
     agent: str
@@ -44,6 +47,7 @@ class EpisodeContext:
     ray_angles: NDArray[np.float64]
     dt: float
     goal_tolerance: float
+    fleet: FleetChannel | None = None
 
 
 @runtime_checkable

@@ -34,6 +34,7 @@ from acodwa_env.config import (
 )
 from acodwa_env.errors import ConfigError
 from acodwa_env.policy import Policy, RandomPolicy
+from baselines.fleet.policy import FleetPolicy
 from baselines.global_planners.base import make_global_planner
 from baselines.local_controllers.aco_weights import GapPheromoneWeights
 from baselines.local_controllers.dwa import DynamicWindowController
@@ -88,12 +89,17 @@ class NavigationSpec(FrozenConfig):
 class PlannerConfig(FrozenConfig):
     """A complete scripted policy."""
 
-    policy: Literal["navigation", "random"] = Field("navigation", description="policy kind")
+    policy: Literal["navigation", "random", "fleet"] = Field(
+        "navigation", description="policy kind"
+    )
     description: str = Field("", description="what the policy is")
     global_planner: ComponentSpec | None = Field(None, description="None: plain DWA")
     local_controller: ComponentSpec | None = Field(None, description="dwa or tracker")
     weights: ComponentSpec | None = Field(None, description="DWA weight adapter (ACO-DWA)")
     navigation: NavigationSpec = Field(default_factory=NavigationSpec)
+    fleet: dict[str, Any] = Field(
+        default_factory=dict, description="FleetPolicy parameters (policy: fleet)"
+    )
 
 
 def available_policies() -> list[str]:
@@ -214,6 +220,10 @@ def make_policy(name: str, **overrides: Any) -> Policy:
     cfg = load_planner_config(name, overrides)
     if cfg.policy == "random":
         return RandomPolicy()
+    if cfg.policy == "fleet":
+        return _construct(
+            "fleet policy", {"fleet": FleetPolicy}, ComponentSpec(name="fleet", params=cfg.fleet)
+        )
     if cfg.local_controller is None:
         raise ConfigError(f"policy {name!r}: local_controller is required (dwa or tracker)")
     extra: dict[str, Any] = {}

@@ -69,3 +69,61 @@ def test_bad_input_is_a_clear_error():
     sealed = parse_ascii("#####\n#.#.#\n#####").grid
     with pytest.raises(TaskError, match="unreachable"):
         PrioritizedPlanner(sealed).plan({0: FleetTask((1, 1), (3, 1))})
+
+
+# ---------------------------------------------------------------- the fleet policy in physics
+def _run_fleet(n, seed, steps, *, hold=None, workers=0):
+    """Runs ``fleet_prioritized``; ``hold=(agent, first, last)`` stops that robot in between."""
+    import acodwa_env
+    from baselines.registry import make_policy
+
+    env = acodwa_env.parallel_env(
+        "paper_multi", n_robots=n, fleet_channel=True, max_cycles=steps,
+        obstacles={"n_workers": workers},
+    )  # fmt: skip
+    obs, _ = env.reset(seed=seed)
+    pols = {a: make_policy("fleet_prioritized") for a in env.agents}
+    for i, a in enumerate(env.agents):
+        pols[a].reset(env.unwrapped.episode_context(a), seed=i)
+    robot_events, tasks, poses, step = 0, 0, [], 0
+    while env.agents:
+        actions = {a: pols[a].act(obs[a]) for a in env.agents}
+        if hold is not None and hold[1] <= step < hold[2]:
+            actions[hold[0]] = np.array([-1.0, 0.0], np.float32)  # v = v_min = 0: held
+        obs, _, _, _, infos = env.step(actions)
+        step += 1
+        robot_events += sum(int(i["collisions"]["robot"]) for i in infos.values())
+        tasks = max(tasks, sum(int(i["tasks_completed"]) for i in infos.values()))
+        poses.append(np.array([infos[a]["pose"] for a in sorted(infos)]))
+    return robot_events, tasks, np.array(poses), pols
+
+
+def test_fleet_policy_needs_the_channel():
+    import acodwa_env
+    from baselines.registry import make_policy
+
+    env = acodwa_env.parallel_env("paper_multi", n_robots=2)
+    env.reset(seed=0)
+    with pytest.raises(ConfigError, match="fleet_channel"):
+        make_policy("fleet_prioritized").reset(env.unwrapped.episode_context("robot_0"))
+
+
+def test_fleet_of_eight_handles_tasks_without_robot_contacts():
+    events, tasks, _, pols = _run_fleet(8, 1, 400)
+    assert events == 0
+    assert tasks >= 4
+    assert pols["robot_0"].server.version >= 2  # it replanned as tasks changed
+
+
+def test_a_robot_held_for_three_seconds_causes_no_collision():
+    events, _, poses, pols = _run_fleet(8, 1, 300, hold=("robot_3", 60, 90))
+    assert events == 0
+    held = poses[60:90, 3, :2]
+    assert np.ptp(held, axis=0).max() < 0.3  # it really stood still
+    assert sum(p.waiting_steps for p in pols.values()) > 0
+
+
+def test_the_same_seed_gives_the_same_fleet_trajectories():
+    a = _run_fleet(4, 2, 120)[2]
+    b = _run_fleet(4, 2, 120)[2]
+    np.testing.assert_array_equal(a, b)

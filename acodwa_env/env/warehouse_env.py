@@ -16,6 +16,7 @@ from acodwa_env.env.rendering import Overlay, Renderer
 from acodwa_env.env.rewards import TERMS, GoalDistance, reward_terms
 from acodwa_env.env.tasks import TaskSampler
 from acodwa_env.errors import ActionError, TaskError
+from acodwa_env.fleet import FleetChannel
 from acodwa_env.kinematics import decode_actions
 from acodwa_env.layouts import Layout, load_layout
 from acodwa_env.policy import EpisodeContext
@@ -216,6 +217,7 @@ class WarehouseEnv(ParallelEnv):
         self._starts = starts
         poses, _ = self.world.state()
         self._dist = self._goal_distance.distance(poses[:, :2], self._goals)
+        fleet = FleetChannel() if cfg.fleet_channel else None
         self._contexts = {
             a: EpisodeContext(
                 agent=a,
@@ -227,6 +229,7 @@ class WarehouseEnv(ParallelEnv):
                 ray_angles=self.world.angles.copy(),
                 dt=cfg.physics.dt,
                 goal_tolerance=cfg.tasks.goal_tolerance,
+                fleet=fleet,
             )
             for i, a in enumerate(self.possible_agents)
         }

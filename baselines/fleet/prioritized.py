@@ -35,11 +35,14 @@ class FleetTask:
         cell: the robot's current cell (ix, iy).
         goal: its goal cell.
         task_start: the step its current task began (for ``priority="task_age"``).
+        also: cells the robot's footprint still covers (a robot between two cells); they are
+            held for the first two steps, so that nobody enters them right behind it.
     """
 
     cell: Cell
     goal: Cell
     task_start: int = 0
+    also: tuple[Cell, ...] = ()
 
 
 class PrioritizedPlanner:
@@ -137,6 +140,11 @@ class PrioritizedPlanner:
         res = ReservationTable()
         for r, c in flat.items():
             res.vertex[(c, t0)] = r
+        w = self.grid.width
+        for r in flat:
+            for ix, iy in tasks[r].also:
+                for t in (t0, t0 + 1):
+                    res.vertex.setdefault((iy * w + ix, t), r)
         fallbacks: list[int] = []
         plans: dict[int, list[Cell]] = {}
         for r in order:
