@@ -35,6 +35,7 @@ from acodwa_env.config import (
 from acodwa_env.errors import ConfigError
 from acodwa_env.policy import Policy, RandomPolicy
 from baselines.fleet.policy import FleetPolicy
+from baselines.fleet.yielding import PriorityYield
 from baselines.global_planners.base import make_global_planner
 from baselines.local_controllers.aco_weights import GapPheromoneWeights
 from baselines.local_controllers.dwa import DynamicWindowController
@@ -201,12 +202,17 @@ def register_checkpoint_scheme(scheme: str, entry_point: str) -> None:
     CHECKPOINT_SCHEMES[scheme] = entry_point
 
 
+#: ``"<stack>+priority"`` wraps the stack with priority yielding over the fleet channel.
+PRIORITY_SUFFIX = "+priority"
+
+
 def make_policy(name: str, **overrides: Any) -> Policy:
     """Builds a policy by config name (``"aco_dwa"``), YAML path, or ``"module:attr"``.
 
     Args:
         name: ``aco_dwa``, ``aco_dwa_fixed``, ``aco``, ``ga``, ``dwa``, ``astar_dwa``, ``random``,
-            a YAML path, or an entry point ``"pkg.module:attr"`` (called with ``**overrides``).
+            ``fleet_prioritized``, any of these with ``+priority`` (priority yielding), a YAML
+            path, or an entry point ``"pkg.module:attr"`` (called with ``**overrides``).
         **overrides: dotted config overrides (``**{"weights.params.k_th": 4}``) or nested dicts.
 
     Returns:
@@ -217,6 +223,8 @@ def make_policy(name: str, **overrides: Any) -> Policy:
     """
     if ":" in name and not name.endswith((".yaml", ".yml")):
         return resolve(name)(**overrides)
+    if name.endswith(PRIORITY_SUFFIX):  # docs/planners.md, "Fleet coordination"
+        return PriorityYield(make_policy(name[: -len(PRIORITY_SUFFIX)], **overrides), name=name)
     cfg = load_planner_config(name, overrides)
     if cfg.policy == "random":
         return RandomPolicy()

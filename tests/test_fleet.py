@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -127,3 +129,40 @@ def test_the_same_seed_gives_the_same_fleet_trajectories():
     a = _run_fleet(4, 2, 120)[2]
     b = _run_fleet(4, 2, 120)[2]
     np.testing.assert_array_equal(a, b)
+
+
+def test_priority_variants_wrap_the_stack_and_need_the_channel():
+    import acodwa_env
+    from baselines.fleet.yielding import PriorityYield
+    from baselines.navigation_policy import NavigationPolicy
+    from baselines.registry import make_policy
+
+    pol = make_policy("astar_dwa+priority")
+    assert isinstance(pol, PriorityYield) and isinstance(pol.inner, NavigationPolicy)
+    env = acodwa_env.parallel_env("paper_multi", n_robots=2)
+    env.reset(seed=0)
+    with pytest.raises(ConfigError, match="fleet_channel"):
+        pol.reset(env.unwrapped.episode_context("robot_0"))
+
+
+def test_the_lower_priority_robot_yields_where_paths_cross():
+    """Two trackers whose straight paths cross: the later task waits, the older one drives."""
+    import acodwa_env
+    from baselines.registry import make_policy
+
+    env = acodwa_env.parallel_env(
+        "small_open", n_robots=2, fleet_channel=True, max_cycles=80,
+        tasks={"starts": [(1.5, 5.5, 0.0), (5.5, 1.5, math.pi / 2)],
+               "goals": [(9.5, 5.5), (5.5, 9.5)]},
+    )  # fmt: skip
+    obs, _ = env.reset(seed=0)
+    pols = {a: make_policy("aco+priority") for a in env.agents}
+    for i, a in enumerate(env.agents):
+        pols[a].reset(env.unwrapped.episode_context(a), seed=i)
+    events = 0
+    while env.agents:
+        obs, _, _, _, infos = env.step({a: pols[a].act(obs[a]) for a in env.agents})
+        events += sum(int(i["collisions"]["robot"]) for i in infos.values())
+    assert pols["robot_1"].yield_steps > 0  # equal task age: the higher id yields
+    assert pols["robot_0"].yield_steps == 0
+    assert events == 0

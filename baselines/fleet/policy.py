@@ -167,6 +167,8 @@ class FleetPolicy:
         self.version = -1
         self.progress = 0
         self.waiting_steps = 0
+        self.longest_wait = 0
+        self._wait_run = 0
         self._covered: list[Cell] = []
         front = np.abs(wrap_angle(context.ray_angles)) <= math.radians(40)
         self._front = np.asarray(front, dtype=bool)
@@ -211,13 +213,30 @@ class FleetPolicy:
         self._publish(cell)
         if not self.server.may_enter(self.robot, nxt, self.channel.read()):
             self.waiting_steps += 1
+            self._wait_run += 1
+            self.longest_wait = max(self.longest_wait, self._wait_run)
             return self._command(0.0, 0.0)
+        self._wait_run = 0
         last = after is None and plan[nxt] == goal_cell
         return self._drive(pose, goal if last else target, observation, final=not straight)
 
     def stats(self) -> dict[str, Any]:
-        """Steps spent waiting on a dependency, and the number of fleet replans."""
-        return {"dependency_wait_steps": self.waiting_steps, "fleet_replans": self.server.version}
+        """Dependency waits (total and longest, in steps) and the number of fleet replans."""
+        return {
+            "dependency_wait_steps": self.waiting_steps,
+            "longest_dependency_wait_steps": self.longest_wait,
+            "fleet_replans": self.server.version,
+        }
+
+    def overlay(self) -> dict[str, list[Any]]:
+        """The plan ahead (reserved cells) as a polyline; a red ring while waiting on another."""
+        plan = self.server.plans.get(self.robot) or []
+        ahead = [self.grid.cell_to_world(c) for c in plan[self.progress :]]
+        polylines = [(np.array(ahead), (40, 120, 220))] if len(ahead) >= 2 else []
+        markers = []
+        if self._wait_run and ahead:
+            markers.append((ahead[0][0], ahead[0][1], 0.45, (220, 40, 40)))
+        return {"polylines": polylines, "markers": markers}
 
     # ------------------------------------------------------------------ internals
     def _publish(self, cell: Cell) -> None:
