@@ -1,7 +1,7 @@
-"""Evaluation metrics as pure functions of recorded trajectories (ALGORITHMS.md §4).
+"""Evaluation metrics as pure functions of recorded trajectories (docs/algorithms.md §4).
 
 Every function takes plain arrays (poses, per-step flags, a cost trace) and returns numbers; none
-touches the simulator. The definitions, with the numbers of ALGORITHMS.md §4:
+touches the simulator. The definitions, with the numbers of docs/algorithms.md §4:
 
 * collisions (§4.1): the env's debounced contact-begin events, by type (robot, static, obstacle);
   contact time = Σ in_contact·dt; near misses = debounced intervals with clearance < 0.1 m and
@@ -29,7 +29,7 @@ from acodwa_env.errors import PlanningError
 from acodwa_env.geometry import as_points, resample_polyline, wrap_angles
 from acodwa_env.grid import OccupancyGrid
 
-#: Defaults of ALGORITHMS.md §4.3 (metres and degrees).
+#: Defaults of docs/algorithms.md §4.3 (metres and degrees).
 MIN_MOVE = 0.01
 RESAMPLE_STEP = 0.1
 RDP_EPSILON = 0.15

@@ -1,4 +1,6 @@
-"""Scripted navigation policies: a global planner composed with a local controller (DESIGN §1.4).
+"""Scripted navigation policies: a global planner composed with a local controller.
+
+The composition is principle 4 of docs/architecture.md.
 
 ``NavigationPolicy(global_planner, local_controller)`` implements
 :class:`acodwa_env.policy.Policy`. It uses only what a real robot has: the floor plan
@@ -165,7 +167,7 @@ class NavigationPolicy:
             keeping this static clearance, m); None follows every node. Plan statistics
             (length, turns) always describe the planner's own path.
         global_gap_heuristic: multiply the ACO heuristic by 1 − κ·ζ_static per cell
-            (ALGORITHMS §3.2, :mod:`~baselines.local_controllers.static_gap`); needs a
+            (docs/algorithms.md §3.2, :mod:`~baselines.local_controllers.static_gap`); needs a
             planner with ``heuristic_weight`` (ACO).
         gap_kappa: κ of the gap heuristic.
         gap_radius: sensing radius of ζ_static, m.

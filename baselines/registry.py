@@ -75,7 +75,7 @@ class NavigationSpec(FrozenConfig):
     )
     regulated: bool = Field(True, description="slow to v_max·cos α for an off-axis target")
     global_gap_heuristic: bool = Field(
-        False, description="ACO heuristic × (1 − κ·ζ_static), ALGORITHMS §3.2"
+        False, description="ACO heuristic × (1 − κ·ζ_static), docs/algorithms.md §3.2"
     )
     gap_kappa: float = Field(0.5, ge=0, le=1, description="κ of the global gap heuristic")
     gap_radius: float = Field(3.0, gt=0, description="sensing radius of ζ_static, m")

@@ -6,7 +6,7 @@ Usage::
 
 Every number comes from the run folder's ``results.csv`` (through
 :func:`baselines.evaluation.report.episode_means`); the paper's figures are quoted from its
-results section (ALGORITHMS.md §0). Nothing is typed in by hand.
+results section (docs/algorithms.md §0). Nothing is typed in by hand.
 """
 
 from __future__ import annotations

@@ -206,7 +206,7 @@ def test_convergence_and_stagnation_iterations() -> None:
 
 
 def test_matlab_20x20_oracle() -> None:
-    """ALGORITHMS §3 oracle: ≤ 35.22 within about 40 iterations in ≥ 4 of 5 seeds.
+    """docs/algorithms.md §2.4 oracle: ≤ 35.22 within about 40 iterations in ≥ 4 of 5 seeds.
 
     With the shortcut local search (shipped configs) it holds at 40 iterations; without it the
     colony needs ~60-140 iterations (docs/planners_global.md), asserted at 200.

@@ -1,4 +1,4 @@
-"""Metrics of ALGORITHMS.md §4 on hand-built trajectories."""
+"""Metrics of docs/algorithms.md §4 on hand-built trajectories."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """Collision events from pymunk 7 contact callbacks, per unordered pair, debounced.
 
-A **collision event** (ALGORITHMS.md §4.1) is a contact ``begin`` for an unordered pair
+A **collision event** (docs/algorithms.md §4.1) is a contact ``begin`` for an unordered pair
 (robot-robot, robot-static, robot-obstacle counted separately). A new event for the same pair
 needs at least ``debounce`` seconds of separation, so sub-step jitter and a robot grinding along
 a wall count once. Both robots of a robot-robot pair see the event.

@@ -337,7 +337,7 @@ def robot_row(
     near_miss_distance: float = m.NEAR_MISS_DISTANCE,
     debounce: float = m.DEBOUNCE_TIME,
 ) -> dict[str, Any]:
-    """Metrics of one robot-episode (ALGORITHMS.md §4), as one CSV row (without the keys).
+    """Metrics of one robot-episode (docs/algorithms.md §4), as one CSV row (without the keys).
 
     ``near_miss_distance`` and ``debounce`` are the env's ``physics.near_miss_distance`` and
     ``physics.debounce``, so near misses use the same thresholds as the env's contact events.

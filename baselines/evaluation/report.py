@@ -275,7 +275,7 @@ def git_state(cwd: str | Path | None = None) -> dict[str, Any]:
 
 
 def machine_info() -> dict[str, Any]:
-    """Hardware and interpreter (ALGORITHMS §4.6 asks to record the hardware)."""
+    """Hardware and interpreter (docs/algorithms.md §4.6 asks to record the hardware)."""
     return {
         "platform": platform.platform(),
         "processor": platform.processor() or platform.machine(),

@@ -1,4 +1,4 @@
-"""Ant colony global planner, eqs (11)-(13) of the paper read as ALGORITHMS §2.1-2.3 and §3.1.
+"""Ant colony global planner: eqs (11)-(13) of the paper as read in docs/algorithms.md §2-§3.1.
 
 Each of K iterations sends M ants from the start. An ant at cell i moves to a free 8-neighbour j
 that is not in its tabu list (cells it has visited) with probability (eq 11)

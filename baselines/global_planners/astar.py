@@ -60,7 +60,7 @@ class AStarPlanner:
 
         Returns:
             The plan; ``trace`` and ``mean_trace`` hold the single optimal length and
-            ``info["turns"]`` the number of direction changes (ALGORITHMS §4.3).
+            ``info["turns"]`` the number of direction changes (docs/algorithms.md §4.3).
 
         Raises:
             PlanningError: if start or goal is blocked or the goal is unreachable.

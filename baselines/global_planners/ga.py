@@ -1,4 +1,4 @@
-"""Genetic-algorithm global planner on the occupancy grid (ALGORITHMS §2.5).
+"""Genetic-algorithm global planner on the occupancy grid (docs/algorithms.md §2.5).
 
 The paper compares against a GA but never defines it; this is the usual grid design.
 
@@ -286,7 +286,7 @@ def _ga_kernel(  # pragma: no cover - compiled
 
 @register_global_planner("ga")
 class GeneticPlanner:
-    """Genetic-algorithm planner (ALGORITHMS §2.5); the paper runs 800 generations.
+    """Genetic-algorithm planner (docs/algorithms.md §2.5); the paper runs 800 generations.
 
     Args:
         pop_size: population size (> 1).

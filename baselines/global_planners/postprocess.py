@@ -9,7 +9,7 @@ then shifts every node whose distance to an obstacle is below a threshold by (Δ
     x_r'(t) = x_r(t) + Δx,   y_r'(t) = y_r(t) + Δy,   (x_r(t), y_r(t)) ∈ L0,
 
 and finally smooths the adjusted path. In this project the ACO (or GA, A*) global path replaces
-the straight line of eq (9) (ALGORITHMS §0). Eq (10) leaves Δ unspecified; we take it along the
+the straight line of eq (9) (docs/algorithms.md §0). Eq (10) leaves Δ open; we take it along the
 gradient of the static clearance field (the direction that increases clearance fastest), of size
 ``threshold − clearance`` capped at ``max_shift``, and accept a shift only if the node's
 clearance grows and both adjacent segments stay at least as clear as before. Smoothing is
@@ -33,7 +33,7 @@ from acodwa_env.grid import DistanceField, OccupancyGrid
 
 
 def total_turning_angle(points: ArrayLike) -> float:
-    """Σ |Δψ| over the interior vertices of a polyline, radians (ALGORITHMS §4.3 smoothness)."""
+    """Σ |Δψ| over the interior vertices of a polyline, radians (docs/algorithms.md §4.3)."""
     p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     d = np.diff(p, axis=0)
     d = d[np.hypot(d[:, 0], d[:, 1]) > 1e-12]

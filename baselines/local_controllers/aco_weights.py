@@ -1,6 +1,6 @@
 """Pheromone-adapted DWA weights of the improved ACO-DWA (eqs 19-22, Steps 3-6).
 
-ALGORITHMS §3.1-3.2 give the reading implemented here.
+docs/algorithms.md §3.1-3.2 give the reading implemented here.
 
 Each control step, from the lidar alone:
 

@@ -1,4 +1,4 @@
-"""Trajectory critics: the terms of the DWA objective (eq 18, as corrected in ALGORITHMS §3.1).
+"""Trajectory critics: the terms of the DWA objective (eq 18 as read in docs/algorithms.md §3.1).
 
 Every critic scores a whole batch of rollouts at once and returns one **score per candidate,
 greater is better** (the paper maximises G); ``-inf`` marks a candidate as inadmissible. The DWA
@@ -245,7 +245,7 @@ class CriticContext:
     Attributes:
         target: heading target (look-ahead point, or the goal for plain DWA), world, metres.
         limits: the robot's drive limits.
-        c_max: clearance clip, metres (ALGORITHMS §1.6).
+        c_max: clearance clip, metres (docs/algorithms.md §1.6).
         goal: the final goal if the target is the goal itself (enables slowing down), else None.
         goal_tolerance: arrival radius, metres.
         path: (m, 2) local global-path points from the robot's projection on, or None.

@@ -1,6 +1,6 @@
 """Dynamic Window Approach (Fox, Burgard & Thrun 1997), eqs (14)-(18).
 
-The equations are read as corrected in ALGORITHMS §3.1.
+The equations are read as corrected in docs/algorithms.md §3.1.
 
 One decision, vectorised over all candidates:
 
@@ -49,7 +49,7 @@ __all__ = ["NOMINAL_WEIGHTS", "Decision", "DynamicWindowController", "normalise"
 
 
 class DynamicWindowController:
-    """The DWA local controller (eqs 14-18, ALGORITHMS §1.6 defaults).
+    """The DWA local controller (eqs 14-18, docs/algorithms.md §1.6 defaults).
 
     Args:
         n_v: linear velocity samples across U_d (n_u).

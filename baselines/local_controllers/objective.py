@@ -1,8 +1,8 @@
 """The DWA objective's pieces (eq 18): nominal weights, term normalisation, smoothing, decisions.
 
 G = l·h̃ + m·c̃ + n·ṽ with each term normalised over the admissible set U (min-max by default,
-the "divide by sum" option of ALGORITHMS §1.2 for faithfulness ablations) and l + m + n = 1; the
-optional σ-smoothing of eq (18) is a 3 × 3 box mean over the (u, ω) grid. A
+the "divide by sum" option of docs/algorithms.md §1.2 for faithfulness ablations) and
+l + m + n = 1; the optional σ-smoothing of eq (18) is a 3 × 3 box mean over the (u, ω) grid. A
 :class:`WeightAdapter` (the improved ACO-DWA, eqs 19-22) may replace (l, m, n) every step.
 """
 
@@ -71,7 +71,7 @@ class Decision:
 def normalise(
     term: NDArray[np.float64], mask: NDArray[np.bool_], mode: str, min_span: float = 0.0
 ) -> NDArray[np.float64]:
-    """Normalises a term over the admissible set (eq 18, ALGORITHMS §1.6).
+    """Normalises a term over the admissible set (eq 18, docs/algorithms.md §1.6).
 
     Args:
         term: (n,) raw scores.

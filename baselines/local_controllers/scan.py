@@ -1,4 +1,4 @@
-"""Lidar scan processing for the local planners (ALGORITHMS §3.1, eq 19 inputs).
+"""Lidar scan processing for the local planners (docs/algorithms.md §3.1, eq 19 inputs).
 
 A planner sees only its own pose, the static floor plan and its lidar ranges. This module turns
 one scan into what the local controllers need:
@@ -194,7 +194,7 @@ def cluster_obstacles(
     merge_same_block: bool = True,
     backend: str = "numba",
 ) -> list[Obstacle]:
-    """Clusters consecutive hits into obstacles (ALGORITHMS §3.1, inputs of eq 19).
+    """Clusters consecutive hits into obstacles (docs/algorithms.md §3.1, inputs of eq 19).
 
     Rays are taken in angle order inside ``±fov/2`` and ``sensing_range``. A new cluster starts at
     a ray without a return, where the range jumps by more than ``jump``, or where the hit changes

@@ -1,9 +1,9 @@
 """Static gap danger ζ_static per grid cell: the optional global gap heuristic of ACO-DWA.
 
-ALGORITHMS §3.2 (flag ``global_gap_heuristic``): η'_ij = η_ij·(1 − κ·ζ_static(j)), κ = 0.5, with
-ζ_static(j) ∈ [0, 1] the static danger of cell j, "obtained by running LOCAL step 3 at cell j on
-the static map" (Step 4: the ant enters a dense area). Reading implemented (simple and
-documented): Step 3 counts obstacles inside the lidar's sensing range; on the static map the
+docs/algorithms.md §3.2 (flag ``global_gap_heuristic``): η'_ij = η_ij·(1 − κ·ζ_static(j)),
+κ = 0.5, with ζ_static(j) ∈ [0, 1] the static danger of cell j, "obtained by running LOCAL step 3
+at cell j on the static map" (Step 4: the ant enters a dense area). Reading implemented (simple
+and documented): Step 3 counts obstacles inside the lidar's sensing range; on the static map the
 number of shelf/wall cells within ``radius`` (the 3 m sensing range) of cell j measures how dense
 its surroundings are, so
 

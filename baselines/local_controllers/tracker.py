@@ -1,4 +1,4 @@
-"""Pure-pursuit path tracker: the local stage of the plain ACO and GA baselines (ALGORITHMS §3.2).
+"""Pure-pursuit path tracker, the local stage of the ACO and GA baselines (docs/algorithms.md §3.2).
 
 The baselines have no local obstacle avoidance (so that "collisions" measures the global planner
 plus a plain executor). The tracker steers towards a look-ahead point on the global path

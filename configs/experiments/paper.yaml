@@ -1,6 +1,6 @@
 # The paper's experiment: the 30 m x 30 m site with fixed shelves (layout paper_30x30), one robot
 # corner to corner, then multi-robot handling with 4, 8 and 16 robots among moving workers; every
-# policy; 20 seeds (ALGORITHMS §4.7 asks for >= 20 to report medians and IQRs).
+# policy; 20 seeds (docs/algorithms.md §4.7 asks for >= 20 to report medians and IQRs).
 #   python -m baselines.evaluate configs/experiments/paper.yaml
 #   python scripts/paper_results.py results/paper --out docs/results.md
 # Sized to finish within 15 minutes on 2 cores with 2 workers: the handling scenarios run 30
@@ -12,7 +12,7 @@ scenarios:
     env: configs/env/paper_single.yaml
     overrides:
       n_robots: 1
-      max_cycles: 1100        # T_max = 3 L*/u_max + 30 s ~ 110 s (ALGORITHMS §4.4)
+      max_cycles: 1100        # T_max = 3 L*/u_max + 30 s ~ 110 s (docs/algorithms.md §4.4)
   handling4:
     env: configs/env/paper_multi.yaml
     overrides: {n_robots: 4, tasks.mode: handling, obstacles.n_workers: 4, max_cycles: 300}

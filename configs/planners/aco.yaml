@@ -1,5 +1,5 @@
 # Traditional ACO baseline: ACO global path executed by pure pursuit (no local avoidance);
-# stops when the time to collision < 1 s and replans after 3 s blocked (ALGORITHMS §3.2).
+# stops when the time to collision < 1 s and replans after 3 s blocked (docs/algorithms.md §3.2).
 description: ACO global path + pure-pursuit tracker
 global_planner:
   name: aco

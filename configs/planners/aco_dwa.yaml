@@ -1,4 +1,4 @@
-# Improved ACO-DWA (ALGORITHMS §3.2, R1): ACO global path + DWA with pheromone-adapted weights.
+# Improved ACO-DWA (docs/algorithms.md §3.2, R1): ACO global path + DWA with pheromone-adapted weights.
 # The paper's ACO budget (M = 50 ants, 800 iterations) is kept: the numba ACO plans the 30 x 30
 # layout in ~0.1-0.4 s, so no reduction is needed.
 description: ACO global path + improved DWA (gap-pheromone weights, eqs 19-22)

@@ -1,4 +1,4 @@
-# Ablation 1 (ALGORITHMS §3.2): ACO + DWA with constant weights w_open; isolates the weight adaptation.
+# Ablation 1 (docs/algorithms.md §3.2): ACO + DWA with constant weights w_open; isolates the weight adaptation.
 description: ACO global path + DWA with fixed weights (0.45, 0.30, 0.25)
 global_planner:
   name: aco

@@ -1,5 +1,5 @@
 # Plain DWA (Fox 1997): constant weights, heading target = final goal, no global path.
-# Expected to get trapped behind shelves; report it honestly (ALGORITHMS §3.2 baselines).
+# Expected to get trapped behind shelves; report it honestly (docs/algorithms.md §3.2 baselines).
 description: DWA to the final goal, no global path
 global_planner: null
 local_controller:
