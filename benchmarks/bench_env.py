@@ -1,15 +1,16 @@
 """Env steps/s of acodwa_env against peer environments measured in the same run.
 
-Methodology follows ``../shared/bench/bench_peers.py``: random actions pre-generated in a pool of
-256 action sets, episodes long enough that no reset happens inside the timed loop, 7 repetitions
-of about one second each, median reported; reset cost measured separately. One "step" is one
-call to ``env.step`` with an action for every robot (32-ray lidar, 4 substeps, paper layout).
+The method is the peers' (``benchmarks/peers/bench_peers.py``): random actions pre-generated in a
+pool of 256 action sets, episodes long enough that no reset happens inside the timed loop, 7
+repetitions of about one second each, median reported; reset cost measured separately. One
+"step" is one call to ``env.step`` with an action for every robot (32-ray lidar, the default 8
+substeps, paper layout).
 
 Usage::
 
-    python benchmarks/bench_env.py [--peers-python /work/peers-venv/bin/python] [--reps 7]
+    python benchmarks/bench_env.py [--peers-python peers-venv/bin/python] [--reps 7]
 
-The peers run in their own virtual environment (``bash ../shared/bench/setup_peers.sh DIR``).
+The peers run in their own virtual environment (``bash benchmarks/peers/setup_peers.sh DIR``).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ import numpy as np
 import acodwa_env
 
 POOL = 256
-SHARED_BENCH = Path(__file__).resolve().parents[2] / "shared" / "bench" / "bench_peers.py"
+PEER_SCRIPT = Path(__file__).resolve().parent / "peers" / "bench_peers.py"
 
 
 def time_ours(n: int, reps: int, target_s: float, workers: int = 0) -> dict[str, float]:
@@ -63,7 +64,7 @@ def time_ours(n: int, reps: int, target_s: float, workers: int = 0) -> dict[str,
 
 
 def time_peer(python: str, env: str, n: int, reps: int) -> float | None:
-    cmd = [python, str(SHARED_BENCH), "--env", env, "--n", str(n), "--reps", str(reps)]
+    cmd = [python, str(PEER_SCRIPT), "--env", env, "--n", str(n), "--reps", str(reps)]
     try:
         out = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=True).stdout
     except (subprocess.SubprocessError, OSError) as exc:

@@ -3,7 +3,7 @@
 Static shelves are exactly the occupied grid cells, so a ray against the shelves is a grid
 traversal (Amanatides & Woo 1987) that stops at the first occupied cell or the map edge. Moving
 bodies (robots, carts: oriented boxes; workers: circles) are intersected analytically. Lidar is
-the dominant cost of a step (``../shared/BENCHMARKS.md``): pymunk's per-ray
+the dominant cost of a step (floors in ``docs/performance.md``): pymunk's per-ray
 ``segment_query_first`` costs about 3 us a ray, these kernels a few tens of nanoseconds (see
 ``docs/performance.md``). :func:`raycast_reference` is the slow, obviously-correct version the
 tests compare against.
