@@ -55,8 +55,8 @@ class Peer:
         scale: environments advanced by one step (``num_envs`` for a batched simulator).
     """
 
-    step: Callable[[int], None]
-    reset: Callable[[], None]
+    step: Callable[[int], object]
+    reset: Callable[[], object]
     info: dict[str, Any] = field(default_factory=dict)
     scale: int = 1
 
