@@ -14,6 +14,9 @@ touches the simulator. The definitions, with the numbers of ALGORITHMS.md §4:
 * success, collision-free success, timeouts (§4.4); time to goal censored at T_max (§4.5);
   planning time mean and p95 (§4.6); convergence and stagnation iterations (§4.7); lifelong
   throughput in tasks per minute (§4.8).
+* normalised metrics (docs/evaluation.md): contact events per task completed, per 100 m driven
+  and per robot-hour; SPL (Anderson et al. 2018); the BARN score (success x OT / clip(T, 2 OT,
+  8 OT), OT = L*/v_max); deadlock time (goal unreached and < 0.2 m progress over 5 s).
 """
 
 from __future__ import annotations
@@ -42,6 +45,11 @@ DEBOUNCE_TIME = 0.2
 #: §4.7: plateau length of the stagnation iteration and the convergence tolerance.
 STAGNATION_WINDOW = 50
 CONVERGENCE_TOL = 1e-9
+#: Deadlock: less than DEADLOCK_PROGRESS metres gained toward the goal over DEADLOCK_WINDOW s.
+DEADLOCK_WINDOW = 5.0
+DEADLOCK_PROGRESS = 0.2
+#: BARN score: the traversal time is clipped to [low, high] x the optimal time OT = L*/v_max.
+BARN_CLIP = (2.0, 8.0)
 
 
 # ---------------------------------------------------------------------------- collisions (§4.1)
@@ -367,3 +375,132 @@ def best_so_far(costs: ArrayLike) -> NDArray[np.float64]:
     """Running minimum of per-iteration costs (NaN treated as infeasible)."""
     c = np.asarray(costs, dtype=np.float64).ravel()
     return np.minimum.accumulate(np.where(np.isnan(c), np.inf, c))
+
+
+# ---------------------------------------------------------------------------- normalised metrics
+def _rate(count: float, exposure: float, unit: float) -> float:
+    if not (math.isfinite(exposure) and exposure > 0):
+        return math.nan
+    return float(count) * unit / float(exposure)
+
+
+def events_per_task(events: float, tasks_completed: float) -> float:
+    """Contact events per task completed (NaN when no task was completed)."""
+    return _rate(events, tasks_completed, 1.0)
+
+
+def events_per_100m(events: float, distance: float) -> float:
+    """Contact events per 100 m driven (NaN when the robot did not move)."""
+    return _rate(events, distance, 100.0)
+
+
+def events_per_robot_hour(events: float, robot_time: float) -> float:
+    """Contact events per robot-hour of driving; ``robot_time`` in seconds."""
+    return _rate(events, robot_time, 3600.0)
+
+
+def spl(success: bool, optimal_length: float, path_length: float) -> float:
+    """Success weighted by path length (Anderson et al. 2018): S · L* / max(L, L*).
+
+    Returns 0 for a failure, and NaN for a success without a finite positive L*.
+    """
+    if not success:
+        return 0.0
+    if not (math.isfinite(optimal_length) and optimal_length > 0):
+        return math.nan
+    return float(optimal_length / max(path_length, optimal_length))
+
+
+def barn_score(
+    success: bool,
+    time_to_goal: float,
+    optimal_length: float,
+    v_max: float,
+    clip: tuple[float, float] = BARN_CLIP,
+) -> float:
+    """The BARN-style score S · OT / clip(T, low·OT, high·OT), with OT = L* / v_max.
+
+    A success at or below ``low`` times the optimal time scores 1/low (0.5 by default); one at
+    ``high`` times it or slower scores 1/high; a failure scores 0.
+
+    Args:
+        success: whether the robot reached its goal.
+        time_to_goal: its traversal time T, s.
+        optimal_length: L*, m.
+        v_max: the robot's top speed, m/s.
+        clip: (low, high) multiples of OT.
+
+    Returns:
+        The score in [0, 1/low]; NaN for a success without a finite positive L*.
+    """
+    if not success:
+        return 0.0
+    if not (math.isfinite(optimal_length) and optimal_length > 0) or v_max <= 0:
+        return math.nan
+    ot = optimal_length / v_max
+    return float(ot / min(max(time_to_goal, clip[0] * ot), clip[1] * ot))
+
+
+def goal_distances(positions: ArrayLike, goals: ArrayLike) -> NDArray[np.float64]:
+    """‖p_k − g_k‖ per sample, for (n, 2|3) positions and (n, 2) or (2,) goals."""
+    p = as_points(positions)
+    g = np.broadcast_to(np.asarray(goals, dtype=np.float64)[..., :2], p.shape)
+    return np.hypot(p[:, 0] - g[:, 0], p[:, 1] - g[:, 1])
+
+
+def deadlock_time(
+    distance_to_goal: ArrayLike,
+    active: ArrayLike,
+    dt: float,
+    *,
+    window: float = DEADLOCK_WINDOW,
+    min_progress: float = DEADLOCK_PROGRESS,
+) -> float:
+    """Seconds spent stuck: goal unreached and under ``min_progress`` m gained in ``window`` s.
+
+    Samples k = 0..n are ``dt`` apart. The window ending at sample k (k ≥ w = round(window/dt))
+    is stuck when every sample in it is active (goal unreached, not finished) and
+    d_{k−w} − d_k < ``min_progress``. The deadlock time is dt times the number of sample
+    intervals covered by at least one stuck window: a robot that stands still for 12 s scores
+    12 s (plus the stretches of less than ``min_progress`` driving before and after it that the
+    stuck windows reach into), one that pauses for 4 s scores 0.
+
+    Args:
+        distance_to_goal: d_k, the distance to the goal in force at sample k, m.
+        active: whether the robot is still heading for that goal at sample k.
+        dt: sample period, s.
+        window: the window length, s.
+        min_progress: the least progress over a window that is not a deadlock, m.
+
+    Returns:
+        The deadlock time, s.
+    """
+    d = np.asarray(distance_to_goal, dtype=np.float64).ravel()
+    a = np.asarray(active, dtype=bool).ravel()
+    if d.shape != a.shape:
+        raise ValueError(f"distance_to_goal {d.shape} and active {a.shape} differ")
+    if not dt > 0:
+        raise ValueError(f"dt must be positive, got {dt!r}")
+    w = max(1, round(window / dt))
+    n = d.size - 1  # sample intervals
+    if n < w:
+        return 0.0
+    end = np.arange(w, n + 1)
+    inactive = np.concatenate([[0], np.cumsum(~a)])
+    all_active = inactive[end + 1] - inactive[end - w] == 0
+    stuck = end[all_active & (d[end - w] - d[end] < min_progress)]
+    cover = np.zeros(n + 1, dtype=np.int64)
+    np.add.at(cover, stuck - w, 1)
+    np.add.at(cover, stuck, -1)
+    return float(np.count_nonzero(np.cumsum(cover)[:n] > 0) * dt)
+
+
+def turn_definition() -> str:
+    """One sentence that states how trajectory turns are counted (printed beside turn tables)."""
+    return (
+        f"Trajectory turns: moves under {MIN_MOVE * 100:g} cm dropped, resampled every "
+        f"{RESAMPLE_STEP:g} m, Ramer-Douglas-Peucker with tolerance {RDP_EPSILON:g} m, same-sign "
+        f"bends closer than {MERGE_LENGTH:g} m merged, heading changes of at least "
+        f"{TURN_THRESHOLD_DEG:g} degrees counted; plan grid turns: every direction change of the "
+        "grid path, 45 degrees included."
+    )

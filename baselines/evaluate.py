@@ -50,6 +50,11 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="with --resume: cut a damaged results file back to its last verified episode",
     )
+    p.add_argument(
+        "--allow-code-change",
+        action="store_true",
+        help="with --resume: continue results made by other code (env, planners, agents)",
+    )
     p.add_argument("--overwrite", action="store_true", help="delete earlier outputs in the folder")
     p.add_argument("--workers", type=int, help="parallel local processes")
     p.add_argument("--episodes", type=int, help="use only the first N seeds")
@@ -91,9 +96,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         outcome = run_experiment(
             exp, path, output=args.output, workers=args.workers, backend=args.backend,
             address=args.address, resume=args.resume, overwrite=args.overwrite,
-            repair=args.repair, limit=args.limit, progress=not args.no_progress,
+            repair=args.repair, allow_code_change=args.allow_code_change, limit=args.limit,
+            progress=not args.no_progress,
         )  # fmt: skip
-        plots.make_all(outcome.folder, exp, scenario_configs(exp, path), exp.seed_list())
+        plots.make_all(outcome.folder, exp, scenario_configs(exp, path))
     except AcodwaError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

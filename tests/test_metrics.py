@@ -205,6 +205,7 @@ def test_robot_row_from_a_hand_built_track():
         dt=0.1,
         t_max=60,
         inflation=0.25,
+        v_max=2.0,
         stats=stats,
     )
     assert row["success"] and not row["collision_free_success"] and not row["timeout"]
@@ -216,6 +217,66 @@ def test_robot_row_from_a_hand_built_track():
     assert row["turns"] == 1
     assert row["time_to_goal"] == pytest.approx(0.1 * steps)
     assert row["throughput_per_min"] == pytest.approx(1.0)
+    assert row["spl"] == pytest.approx(4 * math.sqrt(2) / 8.0)
+    assert row["barn_score"] == pytest.approx(0.5)  # 4 s < 2 OT = 5.66 s: clipped
+    assert row["events_per_task"] == 1.0 and row["events_per_100m"] == pytest.approx(12.5)
+    assert row["events_per_robot_hour"] == pytest.approx(3600 / (0.1 * steps))
+    assert row["deadlock_time"] == 0.0 and row["robot_time"] == pytest.approx(0.1 * steps)
     assert row["plan_turns"] == 1 and row["convergence_iter"] == 2
     assert row["step_time_mean_ms"] == pytest.approx(2.0)
     assert plan_fields(None) == {}
+
+
+# ---------------------------------------------------------------- normalised metrics
+def test_contact_rates_per_task_distance_and_robot_hour():
+    assert m.events_per_task(3, 2) == pytest.approx(1.5)
+    assert math.isnan(m.events_per_task(3, 0))  # no task completed: undefined, not 0 or inf
+    assert m.events_per_100m(2, 50.0) == pytest.approx(4.0)
+    assert math.isnan(m.events_per_100m(1, 0.0))
+    assert m.events_per_robot_hour(1, 1800.0) == pytest.approx(2.0)
+    assert m.events_per_robot_hour(0, 60.0) == 0.0
+
+
+def test_spl_weights_success_by_the_path_ratio():
+    assert m.spl(True, 10.0, 12.5) == pytest.approx(0.8)
+    assert m.spl(True, 10.0, 9.7) == pytest.approx(1.0)  # arrival within tolerance: capped at 1
+    assert m.spl(False, 10.0, 10.0) == 0.0
+    assert math.isnan(m.spl(True, math.nan, 10.0))
+
+
+def test_barn_score_clips_the_time_to_two_and_eight_optimal_times():
+    # L* = 10 m at 2 m/s: OT = 5 s
+    assert m.barn_score(True, 20.0, 10.0, 2.0) == pytest.approx(5 / 20)  # 4 OT
+    assert m.barn_score(True, 6.0, 10.0, 2.0) == pytest.approx(0.5)  # faster than 2 OT: 1/2
+    assert m.barn_score(True, 100.0, 10.0, 2.0) == pytest.approx(1 / 8)  # slower than 8 OT
+    assert m.barn_score(False, 6.0, 10.0, 2.0) == 0.0
+    assert math.isnan(m.barn_score(True, 6.0, math.nan, 2.0))
+
+
+def test_deadlock_time_counts_stuck_windows_only():
+    dt = 0.1
+    # 2 s driving at 1 m/s toward the goal, 12 s standing still, 2 s driving again
+    d = np.concatenate([10 - np.arange(21) * 0.1, np.full(120, 8.0), 8 - np.arange(1, 21) * 0.1])
+    active = np.ones(d.size, bool)
+    # 12 s, plus the windows that reach up to 0.2 m into the driving on either side (0.2 s each)
+    assert 12.0 <= m.deadlock_time(d, active, dt) <= 12.4 + 1e-9
+    # a 4 s pause is shorter than the 5 s window: no deadlock
+    d = np.concatenate([10 - np.arange(21) * 0.1, np.full(40, 8.0), 8 - np.arange(1, 60) * 0.1])
+    assert m.deadlock_time(d, np.ones(d.size, bool), dt) == 0.0
+    # creeping 0.1 m in 5 s is stuck; 0.3 m in 5 s is not
+    creep = 10 - np.arange(101) * 0.002
+    assert m.deadlock_time(creep, np.ones(101, bool), dt) == pytest.approx(10.0)
+    assert m.deadlock_time(10 - np.arange(101) * 0.006, np.ones(101, bool), dt) == 0.0
+    # standing on a reached goal (inactive) is not a deadlock
+    still = np.full(101, 0.1)
+    assert m.deadlock_time(still, np.zeros(101, bool), dt) == 0.0
+    # a detour that gains nothing on the straight-line distance counts (documented)
+    assert m.goal_distances([[0, 0, 0], [3, 4, 1]], (0, 0)).tolist() == [0.0, 5.0]
+    with pytest.raises(ValueError, match="differ"):
+        m.deadlock_time([1.0, 2.0], [True], dt)
+
+
+def test_turn_definition_states_the_pipeline_constants():
+    text = m.turn_definition()
+    for part in ("1 cm", "0.15 m", "30 degrees", "0.5 m"):
+        assert part in text

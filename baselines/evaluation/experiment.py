@@ -10,7 +10,7 @@ An experiment YAML (``configs/experiments/*.yaml``)::
     policies:                       # registry name, "module:attr", or "ppo:<checkpoint>"
       - aco_dwa
       - {spec: dwa, label: dwa_slow, params: {v_max: 1.0}}
-    seeds: {count: 5, base: 0}      # or an explicit list [0, 1, 2]
+    seeds: {count: 5, base: 0}      # or an explicit list [0, 1, 2]; a scenario may set its own
     baseline: aco_dwa               # paired differences are taken against this label
     output: results/quick
 
@@ -48,12 +48,24 @@ class ResultsCorruptError(EvaluationError):
     """A results file whose contents do not match its index (truncated, edited, interrupted)."""
 
 
+class SeedRange(FrozenConfig):
+    """Seeds base, base+1, ..., base+count-1."""
+
+    count: int = Field(ge=1, le=100_000, description="number of seeds")
+    base: int = Field(0, ge=0, description="first seed")
+
+
 class ScenarioSpec(FrozenConfig):
-    """One scenario: an env config and overrides on top of it."""
+    """One scenario: an env config, overrides on top of it, and optionally its own seeds."""
 
     env: str | dict[str, Any] = Field(description="env config YAML path or an inline mapping")
     overrides: dict[str, Any] = Field(
         default_factory=dict, description="dotted overrides, e.g. {n_robots: 8}"
+    )
+    seeds: list[int] | SeedRange | None = Field(
+        None,
+        description="this scenario's seeds (default: the experiment's); with random tasks "
+        "each seed is another start-goal pair",
     )
 
 
@@ -68,13 +80,6 @@ class PolicySpec(FrozenConfig):
     def name(self) -> str:
         """The label results are stored under."""
         return self.label or self.spec
-
-
-class SeedRange(FrozenConfig):
-    """Seeds base, base+1, ..., base+count-1."""
-
-    count: int = Field(ge=1, le=100_000, description="number of seeds")
-    base: int = Field(0, ge=0, description="first seed")
 
 
 class VideoSpec(FrozenConfig):
@@ -122,21 +127,27 @@ class ExperimentConfig(FrozenConfig):
             raise ValueError(f"policy labels {dup} repeat; give each a distinct 'label'")
         return v
 
-    def seed_list(self) -> list[int]:
-        """The seeds to run, after ``episodes``."""
-        if isinstance(self.seeds, SeedRange):
-            n = self.episodes or self.seeds.count
-            return [self.seeds.base + i for i in range(n)]
-        seeds = list(self.seeds)
+    def seed_list(self, scenario: str | None = None) -> list[int]:
+        """The seeds to run, after ``episodes``: ``scenario``'s own if it sets any."""
+        seeds_spec = self.seeds
+        if scenario is not None and self.scenarios[scenario].seeds is not None:
+            seeds_spec = self.scenarios[scenario].seeds
+        where = f"scenarios.{scenario}.seeds" if seeds_spec is not self.seeds else "seeds"
+        if isinstance(seeds_spec, SeedRange):
+            n = self.episodes or seeds_spec.count
+            if where != "seeds":  # a scenario's own range is only ever cut
+                n = min(n, seeds_spec.count)
+            return [seeds_spec.base + i for i in range(n)]
+        seeds = list(seeds_spec)
         if self.episodes is not None:
-            if self.episodes > len(seeds):
+            if self.episodes > len(seeds) and where == "seeds":
                 raise ConfigError(
                     f"episodes={self.episodes} but seeds lists only {len(seeds)}; "
                     "list more seeds or use seeds: {count: N}"
                 )
             seeds = seeds[: self.episodes]
         if len(set(seeds)) != len(seeds):
-            raise ConfigError(f"seeds {seeds} repeat a value; each seed runs once per policy")
+            raise ConfigError(f"{where} {seeds} repeat a value; each seed runs once per policy")
         return seeds
 
 

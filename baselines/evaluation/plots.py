@@ -22,13 +22,14 @@ from typing import Any
 import numpy as np
 
 from baselines.evaluation.experiment import ExperimentConfig
-from baselines.evaluation.report import SUMMARY_METRICS
+from baselines.evaluation.report import metric_description
 from baselines.evaluation.runner import EpisodeTask, run_episode, safe_name
 
 BAR_METRICS = (
     "success", "collision_free_success", "collisions_robot", "collisions_static",
     "collisions_obstacle", "near_misses", "path_length", "path_ratio", "turns", "plan_turns",
     "time_to_goal", "throughput_per_min", "convergence_iter", "plan_time_ms", "step_time_mean_ms",
+    "events_per_task", "events_per_100m", "spl", "barn_score", "deadlock_time",
 )  # fmt: skip
 
 
@@ -53,7 +54,6 @@ def bar_charts(folder: Path, summary: Mapping[str, Any]) -> list[Path]:
     table = summary["table"]
     scenarios = list(table)
     policies = list(dict.fromkeys(p for sc in table.values() for p in sc))
-    desc = {n: d for n, _, _, d in SUMMARY_METRICS}
     for metric in BAR_METRICS:
         if all(
             table[s].get(p, {}).get(metric, {}).get("n", 0) == 0
@@ -66,11 +66,14 @@ def bar_charts(folder: Path, summary: Mapping[str, Any]) -> list[Path]:
         for j, p in enumerate(policies):
             d = [table[s].get(p, {}).get(metric, {}) for s in scenarios]
             mean = [x.get("mean", np.nan) for x in d]
-            ci = [x.get("ci95", np.nan) for x in d]
+            err = [
+                [x.get("mean", np.nan) - x.get("mean_low", np.nan) for x in d],
+                [x.get("mean_high", np.nan) - x.get("mean", np.nan) for x in d],
+            ]
             xs = np.arange(len(scenarios)) + (j - (len(policies) - 1) / 2) * width
-            ax.bar(xs, mean, width, yerr=np.nan_to_num(ci), capsize=2, label=p)
+            ax.bar(xs, mean, width, yerr=np.nan_to_num(err), capsize=2, label=p)
         ax.set_xticks(np.arange(len(scenarios)), scenarios)
-        ax.set_ylabel(desc.get(metric, metric))
+        ax.set_ylabel(metric_description(metric))
         ax.legend(fontsize=7, ncol=2)
         fig.tight_layout()
         path = folder / "plots" / f"bar_{metric}.png"
@@ -183,9 +186,7 @@ def convergence_plot(
     return path
 
 
-def write_video(
-    folder: Path, exp: ExperimentConfig, envs: Mapping[str, Any], seeds: Sequence[int]
-) -> Path | None:
+def write_video(folder: Path, exp: ExperimentConfig, envs: Mapping[str, Any]) -> Path | None:
     """Renders the configured episode again (deterministic) and writes it with imageio."""
     import imageio.v2 as imageio
 
@@ -199,7 +200,7 @@ def write_video(
         raise ValueError(
             f"video.scenario {scenario!r} or video.policy {label!r} is not in the experiment"
         )
-    seed = spec.seed if spec.seed is not None else seeds[0]
+    seed = spec.seed if spec.seed is not None else exp.seed_list(scenario)[0]
     task = EpisodeTask(
         scenario, envs[scenario].model_dump(mode="json"), by_label[label], seed, exp.env_entry_point
     )
@@ -219,10 +220,8 @@ def write_video(
     return path
 
 
-def make_all(
-    folder: Path, exp: ExperimentConfig, envs: Mapping[str, Any], seeds: Sequence[int]
-) -> list[Path]:
-    """Every plot and the video; failures are reported, not raised."""
+def make_all(folder: Path, exp: ExperimentConfig, envs: Mapping[str, Any]) -> list[Path]:
+    """Every plot and the video (each scenario's own seeds); failures are reported, not raised."""
     import json
 
     made: list[Path] = []
@@ -241,8 +240,9 @@ def make_all(
         summary = json.loads((folder / "summary.json").read_text())
         attempt("bar charts", lambda: bar_charts(folder, summary))
         for sc in exp.scenarios:
+            seeds = exp.seed_list(sc)
             attempt(f"trajectories of {sc}", partial(trajectory_plot, folder, sc, labels, seeds[0]))
             attempt(f"convergence of {sc}", partial(convergence_plot, folder, sc, labels, seeds))
     if exp.video is not None:
-        attempt("video", lambda: write_video(folder, exp, envs, seeds))
+        attempt("video", lambda: write_video(folder, exp, envs))
     return made

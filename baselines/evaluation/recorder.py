@@ -130,14 +130,17 @@ class ResultsStore:
     Args:
         folder: the run folder.
         columns: the CSV columns, in order.
+        code: the source digest of the code that appends (stored with every episode's index
+            record, so a resumed run can tell which code made each episode).
     """
 
     CSV = "results.csv"
     INDEX = "results.index.jsonl"
 
-    def __init__(self, folder: str | Path, columns: Sequence[str]) -> None:
+    def __init__(self, folder: str | Path, columns: Sequence[str], code: str | None = None) -> None:
         self.folder = Path(folder)
         self.columns = list(columns)
+        self.code = code
         self.csv_path = self.folder / self.CSV
         self.index_path = self.folder / self.INDEX
         self._header = rows_to_csv(
@@ -236,6 +239,8 @@ class ResultsStore:
             "end": start + len(chunk),
             "sha256": hashlib.sha256(chunk).hexdigest(),
         }
+        if self.code is not None:
+            entry["code"] = self.code
         with open(self.index_path, "ab") as f:
             f.write(json.dumps(entry).encode() + b"\n")
             f.flush()
@@ -264,6 +269,8 @@ COLUMNS = (
     "contact_time_robot", "contact_time_static", "contact_time_obstacle", "contact_time",
     "contact_fraction", "near_misses", "min_clearance",
     "path_length", "path_length_total", "optimal_length", "path_ratio", "final_goal_distance",
+    "robot_time", "events_per_task", "events_per_100m", "events_per_robot_hour", "spl",
+    "barn_score", "deadlock_time",
     "turns", "in_place_rotations", "heading_change", "heading_reversals",
     "plan_length", "plan_cells", "plan_turns", "plan_iterations", "convergence_iter",
     "stagnation_iter", "n_replans", "throughput_per_min", "fleet_throughput_per_min",
@@ -333,14 +340,31 @@ def robot_row(
     dt: float,
     t_max: float,
     inflation: float,
+    v_max: float = math.nan,
     stats: Mapping[str, Any] | None = None,
     near_miss_distance: float = m.NEAR_MISS_DISTANCE,
     debounce: float = m.DEBOUNCE_TIME,
 ) -> dict[str, Any]:
-    """Metrics of one robot-episode (ALGORITHMS.md §4), as one CSV row (without the keys).
+    """Metrics of one robot-episode as one CSV row (without the keys).
 
-    ``near_miss_distance`` and ``debounce`` are the env's ``physics.near_miss_distance`` and
-    ``physics.debounce``, so near misses use the same thresholds as the env's contact events.
+    ALGORITHMS.md §4 and the normalised metrics of docs/evaluation.md.
+
+    Args:
+        track: what the recorder collected for the robot.
+        start: its start pose.
+        goal: its first goal.
+        grid: the layout's occupancy grid (for L*).
+        dt: control period, s.
+        t_max: episode horizon, s.
+        inflation: grid inflation for L*, m (half the robot width).
+        v_max: the robot's top speed, m/s (the BARN score's optimal time).
+        stats: the policy's ``stats()``.
+        near_miss_distance: the env's ``physics.near_miss_distance``, m.
+        debounce: the env's ``physics.debounce``, s (near misses use the thresholds of the
+            env's contact events).
+
+    Returns:
+        The row.
     """
     poses = np.stack(track.poses)
     arrival = m.first_arrival_index(track.reached)
@@ -358,6 +382,14 @@ def robot_row(
     l_star = m.optimal_length(grid, start, goal, inflation=inflation)
     turns = m.trajectory_turns(upto)
     clear = np.asarray(track.min_clearance, dtype=np.float64)
+    l_total = path_length(poses)
+    # goal in force and "still heading for it" at every sample (sample 0: the start)
+    goals = np.asarray([goal[:2], *track.goals], dtype=np.float64)
+    if len(goals) != len(poses):
+        goals = np.asarray(goal[:2], dtype=np.float64)
+    active = ~np.asarray([False, *track.reached], dtype=bool)
+    if success and track.terminated:  # a robot that finished in single mode is parked
+        active[arrival + 1 :] = False
     row: dict[str, Any] = {
         "status": "ok",
         "success": success,
@@ -377,10 +409,17 @@ def robot_row(
         ),
         "min_clearance": float(np.min(clear)) if clear.size else math.nan,
         "path_length": l_exec,
-        "path_length_total": path_length(poses),
+        "path_length_total": l_total,
         "optimal_length": l_star,
         "path_ratio": l_exec / l_star if success and l_star > 0 else math.nan,
         "final_goal_distance": math.hypot(poses[-1, 0] - goal[0], poses[-1, 1] - goal[1]),
+        "robot_time": duration,
+        "events_per_task": m.events_per_task(total_events, track.tasks_completed),
+        "events_per_100m": m.events_per_100m(total_events, l_total),
+        "events_per_robot_hour": m.events_per_robot_hour(total_events, duration),
+        "spl": m.spl(success, l_star, l_exec),
+        "barn_score": m.barn_score(success, t_arrive if success else math.inf, l_star, v_max),
+        "deadlock_time": m.deadlock_time(m.goal_distances(poses, goals), active, dt),
         "turns": turns.turns,
         "in_place_rotations": turns.in_place_rotations,
         "heading_change": turns.heading_change,

@@ -1,13 +1,17 @@
-"""Run-folder metadata and the summary: mean and 95 % CI per policy x scenario, paired differences.
+"""Run-folder metadata and the summary: mean and IQM with 95 % CIs, paired differences.
 
 Statistics are over episodes (seeds): each metric is first averaged over the robots of an
-episode, then the episode means give the mean, the Student-t 95 % confidence interval, the median
-and the IQR. Paired differences subtract the baseline policy's episode mean on the same seed.
+episode (the normalised contact rates are ratios of sums over them), then the episode values give
+the mean and the IQM with stratified bootstrap 95 % CIs, the median and the IQR
+(:mod:`baselines.evaluation.statistics`). Paired differences subtract the baseline policy's
+episode value on the same seed; each gets a permutation test, Holm-corrected over the summary.
 Everything is recomputed from ``results.csv``, so the summary can always be rebuilt.
 """
 
 from __future__ import annotations
 
+import hashlib
+import importlib.util
 import json
 import math
 import os
@@ -22,9 +26,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import stats as sps
 
-from baselines.evaluation.experiment import EvaluationError
+from acodwa_env.metrics import turn_definition
+from baselines.evaluation import statistics as st
+from baselines.evaluation.experiment import EvaluationError, digest
 from baselines.evaluation.recorder import (
     KEY_COLUMNS,
     TIMING_COLUMNS,
@@ -37,13 +42,17 @@ SUMMARY_METRICS: tuple[tuple[str, str, bool, str], ...] = (
     ("success", "success", False, "success rate"),
     ("collision_free_success", "collision_free_success", False, "collision-free success rate"),
     ("timeout", "timeout", False, "timeout rate"),
+    ("collisions_total", "collisions_total", False, "contact events per robot, all kinds"),
     ("collisions_robot", "collisions_robot", False, "robot-robot events per robot"),
     ("collisions_static", "collisions_static", False, "robot-shelf/wall events per robot"),
     ("collisions_obstacle", "collisions_obstacle", False, "robot-worker/cart events per robot"),
     ("contact_time", "contact_time", False, "contact time, s"),
+    ("deadlock_time", "deadlock_time", False, "deadlock time (< 0.2 m progress in 5 s), s"),
     ("near_misses", "near_misses", False, "near misses per robot"),
     ("path_length", "path_length", True, "executed path length (successes), m"),
     ("path_ratio", "path_ratio", True, "L / L* (successes)"),
+    ("spl", "spl", False, "SPL, success x L* / max(L, L*)"),
+    ("barn_score", "barn_score", False, "BARN score, success x OT / clip(T, 2 OT, 8 OT)"),
     ("turns", "turns", True, "trajectory turns (successes)"),
     ("in_place_rotations", "in_place_rotations", True, "in-place rotations (successes)"),
     ("heading_change", "heading_change", True, "total heading change (successes), rad"),
@@ -61,6 +70,26 @@ SUMMARY_METRICS: tuple[tuple[str, str, bool, str], ...] = (
     ("step_time_mean_ms", "step_time_mean_ms", False, "local step time mean, ms"),
     ("step_time_p95_ms", "step_time_p95_ms", False, "local step time p95, ms"),
 )
+
+#: Normalised contact rates, per episode as a ratio of sums over its robots:
+#: (summary name, numerator column, exposure column, unit, description).
+SUMMARY_RATIOS: tuple[tuple[str, str, str, float, str], ...] = (
+    ("events_per_task", "collisions_total", "tasks_completed", 1.0,
+     "contact events per task completed"),
+    ("robot_events_per_task", "collisions_robot", "tasks_completed", 1.0,
+     "robot-robot events per task completed"),
+    ("events_per_100m", "collisions_total", "path_length_total", 100.0,
+     "contact events per 100 m driven"),
+    ("events_per_robot_hour", "collisions_total", "robot_time", 3600.0,
+     "contact events per robot-hour"),
+)  # fmt: skip
+
+
+def metric_names() -> list[str]:
+    """Every summary metric, in display order (the ratios after the contact counts)."""
+    names = [n for n, *_ in SUMMARY_METRICS]
+    at = names.index("contact_time")
+    return names[:at] + [n for n, *_ in SUMMARY_RATIOS] + names[at:]
 
 
 def _num(s: str | None) -> float:
@@ -86,25 +115,31 @@ def canonical_rows(rows: Iterable[Mapping[str, str]]) -> list[tuple[tuple[str, s
     return [tuple(r) for r in sorted(keep, key=sort_key)]
 
 
-def describe(values: Sequence[float]) -> dict[str, float]:
-    """Mean, 95 % CI half-width (Student t), median, IQR and n of the finite values."""
+def describe(
+    values: Sequence[float], rng: np.random.Generator | int | None = 0
+) -> dict[str, float]:
+    """Mean and IQM with stratified bootstrap 95 % CIs, median, IQR and n of the finite values.
+
+    Keys: ``mean``, ``mean_low``, ``mean_high``, ``iqm``, ``iqm_low``, ``iqm_high``, ``median``,
+    ``iqr``, ``n`` (:mod:`baselines.evaluation.statistics`; one stratum).
+    """
     v = np.asarray([x for x in values if math.isfinite(x)], dtype=np.float64)
-    n = int(v.size)
-    if n == 0:
-        return {"mean": math.nan, "ci95": math.nan, "median": math.nan, "iqr": math.nan, "n": 0}
-    ci = float(sps.t.ppf(0.975, n - 1) * np.std(v, ddof=1) / math.sqrt(n)) if n > 1 else math.nan
-    q1, q3 = np.percentile(v, [25, 75])
+    mean = st.stratified_bootstrap([v], "mean", rng=rng)
+    mid = st.stratified_bootstrap([v], "iqm", rng=rng)
+    q1, med, q3 = np.percentile(v, [25, 50, 75]) if v.size else (math.nan,) * 3
     return {
-        "mean": float(np.mean(v)),
-        "ci95": ci,
-        "median": float(np.median(v)),
-        "iqr": float(q3 - q1),
-        "n": n,
-    }
+        "mean": mean.point, "mean_low": mean.low, "mean_high": mean.high,
+        "iqm": mid.point, "iqm_low": mid.low, "iqm_high": mid.high,
+        "median": float(med), "iqr": float(q3 - q1), "n": int(v.size),
+    }  # fmt: skip
 
 
 def episode_means(rows: Iterable[Mapping[str, str]]) -> dict[tuple[str, str], dict[str, dict]]:
-    """(scenario, policy) -> metric -> seed -> mean over the episode's robots."""
+    """(scenario, policy) -> metric -> seed -> mean over the episode's robots.
+
+    The normalised rates (:data:`SUMMARY_RATIOS`) are ratios of sums over the episode's robots
+    (Σ events / Σ tasks, ...), NaN when the exposure sums to zero.
+    """
     acc: dict[tuple[str, str], dict[str, dict[int, list[float]]]] = defaultdict(
         lambda: defaultdict(lambda: defaultdict(list))
     )
@@ -117,12 +152,21 @@ def episode_means(rows: Iterable[Mapping[str, str]]) -> dict[tuple[str, str], di
                 continue
             group[name][seed].append(_num(r.get(col)))
         group["_errors"][seed].append(1.0 if r.get("status") == "error" else 0.0)
+        for name, num, den, _, _ in SUMMARY_RATIOS:
+            pair = (_num(r.get(num)), _num(r.get(den)))
+            if all(math.isfinite(x) for x in pair):
+                group[name][seed].append(pair)
+    ratios = {name: unit for name, _, _, unit, _ in SUMMARY_RATIOS}
     out: dict[tuple[str, str], dict[str, dict]] = {}
     for g, metrics in acc.items():
         out[g] = {}
         for name, per_seed in metrics.items():
             means = {}
             for seed, vals in per_seed.items():
+                if name in ratios:
+                    num, den = (sum(x) for x in zip(*vals, strict=True)) if vals else (0, 0)
+                    means[seed] = num * ratios[name] / den if den > 0 else math.nan
+                    continue
                 finite = [x for x in vals if math.isfinite(x)]
                 means[seed] = float(np.mean(finite)) if finite else math.nan
             out[g][name] = means
@@ -151,63 +195,98 @@ def summarize(
         policies: display order of the policies (the baseline first by default).
 
     Returns:
-        ``{"baseline", "table": {scenario: {policy: {metric: stats}}}, "paired": ...}``.
+        ``{"baseline", "table": {scenario: {policy: {metric: stats}}}, "paired": {scenario:
+        {policy: {metric: difference}}}, "family_size"}``. A difference holds the mean paired
+        difference with its bootstrap CI (``mean``, ``low``, ``high``, ``n``), the permutation
+        p-value ``p`` and ``p_holm``, Holm-adjusted over every paired difference of the summary.
     """
     means = episode_means(rows)
     policies = list(policies) or [baseline]
     order = _ordered(means, scenarios, policies)
+    names = metric_names()
     table: dict[str, dict[str, dict[str, Any]]] = defaultdict(dict)
-    paired: dict[str, dict[str, dict[str, Any]]] = defaultdict(dict)
     for sc, pol in order:
         metrics = means[(sc, pol)]
-        entry = {
-            name: describe(list(metrics.get(name, {}).values())) for name, *_ in SUMMARY_METRICS
-        }
+        entry: dict[str, Any] = {n: describe(list(metrics.get(n, {}).values())) for n in names}
         entry["episodes"] = len(metrics["_errors"])
         entry["errors"] = int(sum(v > 0 for v in metrics["_errors"].values()))
         table[sc][pol] = entry
-    for sc, pol in order:
-        metrics = means[(sc, pol)]
-        base = means.get((sc, baseline))
-        if base is None or pol == baseline:
-            continue
-        diffs = {}
-        for name, *_ in SUMMARY_METRICS:
-            a, b = metrics.get(name, {}), base.get(name, {})
-            d = [a[s] - b[s] for s in sorted(set(a) & set(b))]
-            diffs[name] = describe(d)
-        paired[sc][pol] = diffs
-    return {"baseline": baseline, "table": dict(table), "paired": dict(paired)}
+    family = [
+        st.Comparison(n, pol, baseline, (sc,))
+        for sc, pol in order
+        if pol != baseline and (sc, baseline) in means
+        for n in names
+    ]
+    paired: dict[str, dict[str, dict[str, Any]]] = defaultdict(lambda: defaultdict(dict))
+    results = st.compare_family(means, family)
+    for res in results:
+        c, d = res.comparison, res.difference
+        paired[c.scenarios[0]][c.policy][c.metric] = {
+            "mean": d.point, "low": d.low, "high": d.high, "n": d.n,
+            "p": res.p_value, "p_holm": res.p_holm,
+        }  # fmt: skip
+    return {
+        "baseline": baseline,
+        "table": dict(table),
+        "paired": {sc: dict(v) for sc, v in paired.items()},
+        "family_size": results[0].family_size if results else 0,
+    }
 
 
-def _cell(d: Mapping[str, float]) -> str:
-    if d["n"] == 0:
-        return "–"
-    if math.isnan(d["ci95"]):
-        return f"{d['mean']:.3g}"
-    return f"{d['mean']:.3g} ± {d['ci95']:.2g}"
+def _cell(d: Mapping[str, float], key: str = "mean") -> str:
+    est = st.Estimate(d[key], d[f"{key}_low"], d[f"{key}_high"], d["n"])
+    return est.text()
 
 
-def _metric_note(name: str) -> str:
-    return next(desc for n, _, _, desc in SUMMARY_METRICS if n == name)
+def _paired_cell(d: Mapping[str, float]) -> str:
+    text = st.Estimate(d["mean"], d["low"], d["high"], d["n"]).text(signed=True)
+    significant = math.isfinite(d["p_holm"]) and d["p_holm"] <= st.ALPHA
+    return f"**{text}**" if significant else text
 
 
-def summary_markdown(summary: Mapping[str, Any], title: str) -> str:
+def metric_description(name: str) -> str:
+    """The summary's description of a metric name."""
+    rows = [(n, desc) for n, *_, desc in SUMMARY_METRICS + SUMMARY_RATIOS]
+    return next(desc for n, desc in rows if n == name)
+
+
+def provenance_line(meta: Mapping[str, Any] | None) -> str:
+    """Which code made a run: commit, dirty flag and source digest (from its metadata)."""
+    if not meta:
+        return "Code: unknown (no metadata.json)."
+    git = meta.get("git", {})
+    commit = git.get("commit") or "unknown"
+    dirty = {True: ", uncommitted changes", False: "", None: ", dirty state unknown"}
+    digest = meta.get("code", {}).get("digest", "unknown")
+    return f"Code: commit {commit}{dirty[git.get('dirty')]}; source digest {digest}."
+
+
+def summary_markdown(
+    summary: Mapping[str, Any], title: str, meta: Mapping[str, Any] | None = None
+) -> str:
     """Markdown tables: per scenario, metrics x policies, then paired differences."""
-    lines = [f"# {title}", "", "Mean ± 95 % CI over episodes (robots averaged per episode).", ""]
+    lines = [
+        f"# {title}", "", provenance_line(meta), "",
+        "Cells: mean [95 % CI]; IQM [95 % CI], over episodes (robots averaged per episode; "
+        "percentile intervals of a stratified bootstrap, "
+        f"{st.N_RESAMPLES} resamples).", "", turn_definition(), "",
+    ]  # fmt: skip
+    names = metric_names()
     for sc, pols in summary["table"].items():
-        names = list(pols)
-        lines += [f"## {sc}", "", "| metric | " + " | ".join(names) + " |"]
-        lines.append("|---" * (len(names) + 1) + "|")
+        pnames = list(pols)
+        lines += [f"## {sc}", "", "| metric | " + " | ".join(pnames) + " |"]
+        lines.append("|---" * (len(pnames) + 1) + "|")
         lines.append("| episodes (errors) | " + " | ".join(
-            f"{pols[p]['episodes']} ({pols[p]['errors']})" for p in names) + " |")  # fmt: skip
-        for name, *_ in SUMMARY_METRICS:
-            if all(pols[p][name]["n"] == 0 for p in names):
+            f"{pols[p]['episodes']} ({pols[p]['errors']})" for p in pnames) + " |")  # fmt: skip
+        for name in names:
+            if all(pols[p][name]["n"] == 0 for p in pnames):
                 continue
-            cells = " | ".join(_cell(pols[p][name]) for p in names)
-            lines.append(f"| {_metric_note(name)} | {cells} |")
+            cells = " | ".join(
+                f"{_cell(pols[p][name])}; {_cell(pols[p][name], 'iqm')}" for p in pnames
+            )
+            lines.append(f"| {metric_description(name)} | {cells} |")
         lines.append("")
-        conv = [p for p in names if pols[p]["convergence_iter"]["n"]]
+        conv = [p for p in pnames if pols[p]["convergence_iter"]["n"]]
         if conv:
             lines += ["Convergence iteration, median [IQR]: " + ", ".join(
                 f"{p} {pols[p]['convergence_iter']['median']:.0f} "
@@ -215,16 +294,21 @@ def summary_markdown(summary: Mapping[str, Any], title: str) -> str:
         pair = summary["paired"].get(sc)
         if pair:
             others = list(pair)
-            lines += [f"Paired differences against {summary['baseline']} (same seeds):", ""]
+            lines += [
+                f"Paired differences against {summary['baseline']} (same seeds), mean "
+                "[95 % CI]; **bold**: significant (paired sign-flip permutation test) after Holm "
+                f"over all {summary['family_size']} paired differences of this summary at "
+                f"alpha = {st.ALPHA}.", "",
+            ]  # fmt: skip
             lines.append(
                 "| metric | " + " | ".join(f"{p} − {summary['baseline']}" for p in others) + " |"
             )
             lines.append("|---" * (len(others) + 1) + "|")
-            for name, *_ in SUMMARY_METRICS:
+            for name in names:
                 if all(pair[p][name]["n"] == 0 for p in others):
                     continue
-                lines.append(f"| {_metric_note(name)} | " + " | ".join(
-                    _cell(pair[p][name]) for p in others) + " |")  # fmt: skip
+                lines.append(f"| {metric_description(name)} | " + " | ".join(
+                    _paired_cell(pair[p][name]) for p in others) + " |")  # fmt: skip
             lines.append("")
     return "\n".join(lines)
 
@@ -239,8 +323,9 @@ def write_summary(
     """Recomputes the summary from ``results.csv`` and writes summary.json and summary.md."""
     folder = Path(folder)
     summary = summarize(read_csv_rows(folder / "results.csv"), baseline, scenarios, policies)
+    meta = _read_metadata(folder / "metadata.json", repair=True)
     (folder / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
-    (folder / "summary.md").write_text(summary_markdown(summary, title) + "\n")
+    (folder / "summary.md").write_text(summary_markdown(summary, title, meta) + "\n")
     return summary
 
 
@@ -274,6 +359,60 @@ def git_state(cwd: str | Path | None = None) -> dict[str, Any]:
     }
 
 
+#: The packages whose source decides results: a run records their digest (``metadata.code``).
+CODE_PACKAGES = ("acodwa_env", "baselines", "agents")
+_CACHE_SUFFIXES = (".pyc", ".nbi", ".nbc")
+
+
+def source_digest(packages: Sequence[str] = CODE_PACKAGES) -> dict[str, Any]:
+    """SHA-256 digests of the files of the packages that shape results.
+
+    Every file under each package's folder counts (path and bytes; ``__pycache__`` and numba
+    caches skipped), so an edit, a new module or a new checkpoint changes the digest whether or
+    not it is committed.
+
+    Returns:
+        ``{"digest": <all packages>, "packages": {name: <digest or "missing">}}``.
+    """
+    out: dict[str, str] = {}
+    for name in packages:
+        spec = importlib.util.find_spec(name)
+        roots = list(spec.submodule_search_locations or []) if spec else []
+        if not roots:
+            out[name] = "missing"
+            continue
+        root = Path(roots[0])
+        h = hashlib.sha256()
+        files = sorted(
+            f for f in root.rglob("*")
+            if f.is_file() and "__pycache__" not in f.parts and f.suffix not in _CACHE_SUFFIXES
+        )  # fmt: skip
+        for f in files:
+            h.update(f.relative_to(root).as_posix().encode() + b"\0")
+            h.update(hashlib.sha256(f.read_bytes()).digest())
+        out[name] = h.hexdigest()[:16]
+    return {"digest": digest(out), "packages": out}
+
+
+def code_changes(meta: Mapping[str, Any], current: Mapping[str, Any]) -> list[str]:
+    """Packages whose source differs between a run folder's runs and ``current``.
+
+    Every run of the folder is checked (``metadata.code`` and each ``runs[i].code``); a folder
+    made before digests were recorded reports ``"unknown (no source digest)"``.
+    """
+    recorded = [meta.get("code")] + [r.get("code") for r in meta.get("runs", [])]
+    recorded = [c for c in recorded if c is not None]
+    if not recorded:
+        return ["unknown (no source digest)"]
+    changed = {
+        name
+        for code in recorded
+        for name, h in current["packages"].items()
+        if code.get("packages", {}).get(name) != h
+    }
+    return [n for n in current["packages"] if n in changed]
+
+
 def machine_info() -> dict[str, Any]:
     """Hardware and interpreter (ALGORITHMS §4.6 asks to record the hardware)."""
     return {
@@ -285,13 +424,18 @@ def machine_info() -> dict[str, Any]:
     }
 
 
-def new_metadata(snapshot: Mapping[str, Any], definitions: Mapping[str, Any]) -> dict[str, Any]:
-    """The metadata of a run folder: config snapshot, definitions hashes, environment."""
+def new_metadata(
+    snapshot: Mapping[str, Any],
+    definitions: Mapping[str, Any],
+    code: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The metadata of a run folder: config snapshot, definitions hashes, code, environment."""
     return {
         "config": snapshot,
         "definitions": definitions,
         "versions": package_versions(),
         "git": git_state(Path(__file__).resolve().parent),
+        "code": dict(code) if code is not None else source_digest(),
         "machine": machine_info(),
         "runs": [],
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
@@ -359,6 +503,8 @@ def open_run_folder(
     resume: bool,
     overwrite: bool,
     repair: bool,
+    code: Mapping[str, Any] | None = None,
+    allow_code_change: bool = False,
 ) -> tuple[dict[str, Any], set[tuple[str, str, int]]]:
     """Checks a run folder before any episode runs and writes its metadata.
 
@@ -369,14 +515,18 @@ def open_run_folder(
         resume: continue existing results.
         overwrite: delete this tool's outputs first.
         repair: cut a damaged results file back to its last verified episode.
+        code: the current :func:`source_digest` (computed when None).
+        allow_code_change: resume results that other code made (their rows would mix code).
 
     Returns:
         The metadata and the keys already done.
 
     Raises:
-        EvaluationError: for results of a different config, or existing results without
-            ``resume``; ResultsCorruptError for a damaged results file.
+        EvaluationError: for results of a different config, results made by other code
+            (without ``allow_code_change``), or existing results without ``resume``;
+            ResultsCorruptError for a damaged results file.
     """
+    code = source_digest() if code is None else code
     folder = store.folder
     if overwrite:
         clear_outputs(folder)
@@ -398,12 +548,22 @@ def open_run_folder(
                 f"{folder} already holds results; pass --resume to continue them "
                 "or --overwrite to start over"
             )
-        done = store.done_keys(store.verify(repair=repair))
+        entries = store.verify(repair=repair)
+        changed = code_changes(meta, code) if meta is not None else []
+        if any(e.get("code") != code["digest"] for e in entries) and not changed:
+            changed = ["the source digest of stored episodes"]
+        if changed and not allow_code_change:
+            raise EvaluationError(
+                f"{folder} holds results made by other code (changed: {', '.join(changed)}); "
+                "a resumed run would mix rows of two code versions. Pass --allow-code-change "
+                "to continue anyway (the metadata records both), or --overwrite to start over"
+            )
+        done = store.done_keys(entries)
     else:
         store.reset()
         done = set()
     if meta is None:
-        meta = new_metadata(snapshot, definitions)
+        meta = new_metadata(snapshot, definitions, code)
     else:
         for kind in ("scenarios", "policies"):
             meta["definitions"].setdefault(kind, {}).update(definitions[kind])

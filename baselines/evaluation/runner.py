@@ -190,6 +190,7 @@ def run_episode(
                 dt=dt,
                 t_max=t_max,
                 inflation=0.5 * ctx.robot.width,
+                v_max=ctx.robot.v_max,
                 stats=stats,
                 near_miss_distance=cfg.physics.near_miss_distance,
                 debounce=cfg.physics.debounce,
@@ -380,6 +381,7 @@ def run_experiment(
     resume: bool = False,
     overwrite: bool = False,
     repair: bool = False,
+    allow_code_change: bool = False,
     limit: int | None = None,
     progress: bool = True,
     report: bool = True,
@@ -389,8 +391,8 @@ def run_experiment(
     Everything that can be checked is checked before the first episode: the scenarios' env
     configs, the env entry point, every policy (built once, so unknown names and unreadable
     checkpoints fail here), the seeds, and the output folder (results of a different config are
-    refused unless ``overwrite``; existing results need ``resume``; a damaged results file is
-    reported unless ``repair``).
+    refused unless ``overwrite``; existing results need ``resume``; results made by other code
+    need ``allow_code_change``; a damaged results file is reported unless ``repair``).
 
     Args:
         exp: the experiment.
@@ -402,6 +404,8 @@ def run_experiment(
         resume: skip the (scenario, policy, seed) keys already stored.
         overwrite: delete this tool's outputs in the folder first.
         repair: cut a damaged results file back to its last verified episode.
+        allow_code_change: with ``resume``, continue results that other code made (the
+            source digests of ``acodwa_env``, ``baselines`` and ``agents`` differ).
         limit: run at most this many new episodes.
         progress: show a progress bar.
         report: write the summary afterwards (plots and video: ``plots.make_all``, which the
@@ -412,7 +416,7 @@ def run_experiment(
     """
     envs = scenario_configs(exp, experiment_file)
     registry.resolve(exp.env_entry_point)
-    seeds = exp.seed_list()
+    seeds = {sc: exp.seed_list(sc) for sc in exp.scenarios}
     for p in exp.policies:
         build_policy(p.spec, p.params)
     folder = Path(output or exp.output)
@@ -425,18 +429,20 @@ def run_experiment(
         "experiment_file": str(experiment_file) if experiment_file else None,
         "env_configs": {n: c.model_dump(mode="json") for n, c in envs.items()},
     }
-    store = ResultsStore(folder, COLUMNS)
+    code = rep.source_digest()
+    store = ResultsStore(folder, COLUMNS, code=code["digest"])
     meta, done = rep.open_run_folder(
-        store, definitions, snapshot, resume=resume, overwrite=overwrite, repair=repair
-    )
+        store, definitions, snapshot, resume=resume, overwrite=overwrite, repair=repair,
+        code=code, allow_code_change=allow_code_change,
+    )  # fmt: skip
     meta_path = folder / "metadata.json"
     tasks = [
         EpisodeTask(sc, envs[sc].model_dump(mode="json"), p, seed, exp.env_entry_point,
                     keep_poses=i < exp.trajectory_seeds)
-        for sc in exp.scenarios for p in exp.policies for i, seed in enumerate(seeds)
+        for sc in exp.scenarios for p in exp.policies for i, seed in enumerate(seeds[sc])
         if (sc, p.name, seed) not in done
     ]  # fmt: skip
-    skipped = len(exp.scenarios) * len(exp.policies) * len(seeds) - len(tasks)
+    skipped = len(exp.policies) * sum(len(s) for s in seeds.values()) - len(tasks)
     started, t0 = time.strftime("%Y-%m-%dT%H:%M:%S%z"), time.perf_counter()
     warm_up: dict[str, float] = {}
 
@@ -452,7 +458,8 @@ def run_experiment(
     meta["runs"].append({
         "started": started, "wall_s": time.perf_counter() - t0, "episodes_run": n,
         "episodes_skipped": skipped, "workers": workers or exp.workers, "backend": backend,
-        "argv": sys.argv, "warm_up_s": warm_up,
+        "argv": sys.argv, "warm_up_s": warm_up, "code": code,
+        "git": rep.git_state(Path(__file__).resolve().parent),
     })  # fmt: skip
     rep.write_json_atomic(meta_path, meta)
     outcome = RunOutcome(folder, n, skipped)
