@@ -134,11 +134,14 @@ def evaluate_claims(
         **kwargs: passed to :func:`baselines.evaluation.statistics.compare_family`.
 
     Returns:
-        Each claim with the results of its comparisons. Comparisons whose policies the run
-        lacks are left out of the family.
+        Each claim with the results of its comparisons. Comparisons whose scenarios or policies
+        the run lacks are left out of the family.
     """
-    present = {p for _, p in means}
-    kept = [(c, [x for x in c.comparisons if {x.policy, x.reference} <= present]) for c in claims]
+
+    def in_run(x: st.Comparison) -> bool:
+        return all((sc, p) in means for sc in x.scenarios for p in (x.policy, x.reference))
+
+    kept = [(c, [x for x in c.comparisons if in_run(x)]) for c in claims]
     flat = [x for _, comps in kept for x in comps]
     results = iter(st.compare_family(means, flat, **kwargs))
     return [(c, [next(results) for _ in comps]) for c, comps in kept if comps]
@@ -270,7 +273,7 @@ def build(folder: Path, *, allow_stale: bool = False) -> str:
                 f"{_mean_ci(v('events_per_100m'))} | {_mean_ci(v('events_per_robot_hour'))} | "
                 f"{_mean_ci(v('deadlock_time'))} | {_mean_ci(v('collision_free_success'))} | "
                 f"{_mean_ci(v('tasks_completed'))}; {_iqm_ci(v('tasks_completed'))} | "
-                f"{_mean_ci(v('fleet_throughput_per_min'))} | {_mean_ci(v('step_time_mean_ms'))} |"
+                f"{_mean_ci(v('throughput_per_min'))} | {_mean_ci(v('step_time_mean_ms'))} |"
             )
     tested = evaluate_claims(means)
     if tested:
