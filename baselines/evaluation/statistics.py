@@ -8,9 +8,9 @@
   estimate costs one vectorised reduction.
 * **Paired differences.** ``policy − reference`` on the same (scenario, seed) keys: the same
   seed gives both policies the same start, goals and workers. The mean difference gets a
-  stratified bootstrap CI and a two-sided paired sign-flip permutation test (exact enumeration up
-  to 2^12 pairs, else Monte Carlo with the (b + 1) / (m + 1) correction, which keeps the test
-  valid).
+  stratified bootstrap CI and a two-sided paired sign-flip permutation test (all 2^n sign
+  patterns up to n = 12 pairs, else Monte Carlo with the (b + 1) / (m + 1) correction, which
+  keeps the test valid).
 * **Multiplicity.** A report makes a family of comparisons; Holm's step-down correction over the
   family bounds the probability of any false "significant" at ``alpha``. Every verdict states
   the correction and the family size.
