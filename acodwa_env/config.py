@@ -20,6 +20,14 @@ from acodwa_env.kinematics import DriveLimits
 
 _M = TypeVar("_M", bound=BaseModel)
 
+MAX_SUBSTEP_RATIO = 0.25
+"""Largest motion of a body in one physics substep, as a fraction of the thinnest half-size.
+
+Measured with ``scripts/substep_limit.py`` (``docs/reliability.md``, "Settings near the
+limits"): at 0.25 the deepest overlap stays under 0.45 of the thinnest half-size and nothing
+tunnels; at 0.5 a head-on robot pair reaches 0.77, and from 2.0 bodies pass through each other.
+"""
+
 
 class FrozenConfig(BaseModel):
     """The base of every configuration model: unknown keys are errors, values are frozen.
@@ -35,7 +43,13 @@ class RobotConfig(FrozenConfig):
 
     length: float = Field(0.7, gt=0, le=5, description="footprint length along heading, m")
     width: float = Field(0.5, gt=0, le=5, description="footprint width, m")
-    mass: float = Field(100.0, gt=0, le=10_000, description="mass of the loaded robot, kg")
+    mass: float = Field(
+        100.0,
+        ge=1.0,
+        le=10_000,
+        description="mass of the loaded robot, kg (at least 1 kg: at 1e-300 kg the moment of "
+        "inertia underflows and the robot never moves)",
+    )
     v_min: float = Field(0.0, ge=-2.0, le=0.0, description="lowest linear velocity, m/s")
     v_max: float = Field(2.0, gt=0, le=10, description="highest linear velocity, m/s")
     w_max: float = Field(2.5, gt=0, le=10, description="highest angular speed, rad/s")
@@ -191,7 +205,62 @@ class EnvConfig(FrozenConfig):
                     f"tasks.{key} has {len(val)} entries but n_robots is {self.n_robots}; "
                     "give one per robot"
                 )
+        # a Nav2 map brings its own resolution: the env checks its shelves once it is loaded
+        grid_map = not self.layout.lower().endswith((".yaml", ".yml"))
+        statics = {"cell_size / 2": self.cell_size / 2} if grid_map else {}
+        problem = substep_motion_problem(self, statics)
+        if problem:
+            raise ValueError(problem)
         return self
+
+
+def substep_motion_problem(cfg: EnvConfig, statics: Mapping[str, float]) -> str | None:
+    """Why a body could tunnel in one physics substep, or None when the motion is bounded.
+
+    The fastest body (robots at ``robot.v_max`` or ``-robot.v_min``, workers and carts at their
+    speed when there are any) moves ``speed * physics.dt / physics.substeps`` per substep. That
+    must stay within :data:`MAX_SUBSTEP_RATIO` of the thinnest half-size among the robot, the
+    workers, the carts and ``statics``.
+
+    Args:
+        cfg: the configuration.
+        statics: half-sizes of static bodies (m), keyed by how the message names them.
+
+    Returns:
+        A message naming the values and the substeps needed, or None.
+    """
+    rob, ob, ph = cfg.robot, cfg.obstacles, cfg.physics
+    speeds = {"robot.v_max": rob.v_max, "-robot.v_min": -rob.v_min}
+    halves = {
+        "robot.length / 2": rob.length / 2,
+        "robot.width / 2": rob.width / 2,
+        **statics,
+    }
+    if ob.n_workers:
+        speeds["obstacles.worker_speed"] = ob.worker_speed
+        halves["obstacles.worker_radius"] = ob.worker_radius
+    if ob.n_carts:
+        speeds["obstacles.cart_speed"] = ob.cart_speed
+        halves["obstacles.cart_length / 2"] = ob.cart_length / 2
+        halves["obstacles.cart_width / 2"] = ob.cart_width / 2
+    fast = max(speeds, key=speeds.__getitem__)
+    thin = min(halves, key=halves.__getitem__)
+    step = speeds[fast] * ph.dt / ph.substeps
+    allowed = MAX_SUBSTEP_RATIO * halves[thin]
+    if step <= allowed:
+        return None
+    need = math.ceil(speeds[fast] * ph.dt / allowed)
+    fix = (
+        f"raise physics.substeps to >= {need}"
+        if need <= PhysicsConfig.model_fields["substeps"].metadata[-1].le
+        else f"lower physics.dt (at most {allowed * 100 / speeds[fast]:.4g} s at 100 substeps)"
+    )
+    return (
+        f"bodies would tunnel: the fastest body moves {step:.4g} m per physics substep "
+        f"({fast}={speeds[fast]:g} m/s x physics.dt={ph.dt:g} s / physics.substeps="
+        f"{ph.substeps}), more than {MAX_SUBSTEP_RATIO:g} x the thinnest half-size "
+        f"{thin} = {halves[thin]:.4g} m; {fix}, or lower {fast} or enlarge that body"
+    )
 
 
 def format_validation_error(
@@ -214,6 +283,8 @@ def format_validation_error(
             msg = "unknown key (check the spelling; see the config class for allowed keys)"
         elif err["type"] == "missing":
             msg = "required key is missing"
+        elif not err["loc"]:  # a whole-model check: its message names the values
+            msg = str(err["ctx"]["error"]) if "error" in err.get("ctx", {}) else err["msg"]
         else:
             msg = f"{err['msg']}; got {err.get('input')!r}"
         lines.append(f"  {loc}: {msg}")

@@ -115,6 +115,19 @@ class OccupancyGrid:
         iy, ix = np.nonzero(~self.occupied)
         return np.stack([ix, iy], axis=1)
 
+    def thinnest_obstacle(self) -> float:
+        """Shortest run of occupied cells along a row or a column, m (inf on an empty map).
+
+        A one-cell shelf row reads one cell; a wall three cells thick reads three cells.
+        """
+        runs = []
+        for occ in (self.occupied, self.occupied.T):
+            padded = np.pad(occ, ((0, 0), (1, 1)), constant_values=False).astype(np.int8)
+            edges = np.diff(padded, axis=1).ravel()
+            runs.append(np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1))
+        lengths = np.concatenate(runs)
+        return float(lengths.min()) * self.resolution if len(lengths) else math.inf
+
     # ------------------------------------------------------------------ derived grids
     def inflated(self, radius: float) -> OccupancyGrid:
         """Grid in which cells whose centre is closer than ``radius`` to an obstacle are blocked.

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import os
 import pickle
+import re
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -27,7 +28,7 @@ from hypothesis.extra import numpy as hnp
 from pydantic import BaseModel
 
 import acodwa_env
-from acodwa_env.config import EnvConfig, load_config
+from acodwa_env.config import MAX_SUBSTEP_RATIO, EnvConfig, load_config
 from acodwa_env.errors import ActionError, ConfigError, LayoutError, TaskError
 from acodwa_env.layouts import load_layout
 from acodwa_env.layouts.loaders import parse_ascii
@@ -274,6 +275,23 @@ def _expect_valid(value: Any, kind: type, meta: list[Any], key: str) -> bool | N
     return _in_bounds(value, meta)
 
 
+def _tunnels(key: str, value: Any) -> bool:
+    """Whether the defaults with ``key=value`` move a body too far in one physics substep.
+
+    The default config has no workers or carts: the fastest body is a robot, the thinnest a
+    robot side or a one-cell shelf (docs/reliability.md, "Settings near the limits").
+    """
+    data = EnvConfig().model_dump()
+    node = data
+    parts = key.split(".")
+    for p in parts[:-1]:
+        node = node[p]
+    node[parts[-1]] = value
+    rob, ph = data["robot"], data["physics"]
+    step = max(rob["v_max"], -rob["v_min"]) * ph["dt"] / ph["substeps"]
+    return step > MAX_SUBSTEP_RATIO * min(rob["length"], rob["width"], data["cell_size"]) / 2
+
+
 def _dotted(key: str, value: Any) -> dict[str, Any]:
     out: dict[str, Any] = {}
     node = out
@@ -308,10 +326,14 @@ def test_numeric_fields_at_and_beyond_bounds(fv: tuple[str, type, list[Any], Any
         event("ConfigError")
         assert key in str(exc), f"ConfigError for {key}={value!r} does not name the key: {exc}"
         expected = _expect_valid(value, kind, meta, key)
+        if expected and _tunnels(key, value):
+            assert "raise physics.substeps" in str(exc) or "lower physics.dt" in str(exc)
+            return
         assert expected is not True, f"valid {key}={value!r} refused: {exc}"
         return
     event("valid config")
     assert _expect_valid(value, kind, meta, key) is not False, f"{key}={value!r} should fail"
+    assert not _tunnels(key, value), f"{key}={value!r} moves a body too far per substep"
     got = cfg
     for p in key.split("."):
         got = getattr(got, p)
@@ -378,7 +400,15 @@ def test_every_bound_builds_a_working_env(key: str, kind: type, meta: list[Any])
     for value in values:
         over = _dotted(key, value)
         base = {"layout": SMALL, "n_robots": 2, "obstacles": {"n_workers": 1, "n_carts": 1}}
-        merged = load_config(base, {key: value}) if "." in key else load_config(base | over)
+        try:
+            merged = load_config(base, {key: value}) if "." in key else load_config(base | over)
+        except ConfigError as exc:  # too fast or too thin for 8 substeps: take the named fix
+            need = re.search(r"raise physics\.substeps to >= (\d+)", str(exc))
+            if need is None or key == "physics.substeps":
+                assert "lower physics.dt" in str(exc) or key == "physics.substeps", str(exc)
+                continue
+            base["physics"] = {"substeps": int(need.group(1))}
+            merged = load_config(base, {key: value}) if "." in key else load_config(base | over)
         try:
             env = acodwa_env.parallel_env(merged)
             obs, _ = env.reset(seed=0)

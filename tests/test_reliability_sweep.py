@@ -20,6 +20,12 @@ from types import ModuleType
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, event, given, settings
+from hypothesis import strategies as st
+
+import acodwa_env
+from acodwa_env.config import MAX_SUBSTEP_RATIO, load_config
+from acodwa_env.errors import ConfigError, TaskError
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -81,6 +87,115 @@ def test_regression_default_physics_meets_the_5cm_bound() -> None:
     6.4 cm into a shelf (pymunk depth). 8 substeps bring all of them under 4 cm."""
     r = stress.run_stress(64, 120, seed=0, n_workers=8, n_carts=2)
     assert r.worst_clearance_info > -stress.PENETRATION_LIMIT, r.incidents
+
+
+# ----------------------------------------------------------------------------- limits
+# deepest overlap allowed into a shelf or wall, as a fraction of the thinnest half-size. At the
+# validated limit (MAX_SUBSTEP_RATIO) scripts/substep_limit.py measured at most 0.41 head-on;
+# 300 examples of the sweep below, at most 0.60 (a 1 kg robot squeezed by a kinematic worker)
+SINK_TOLERANCE = 0.75
+EDGE_EXAMPLES = int(os.environ.get("RELIABILITY_EXAMPLES", "10"))
+
+
+@st.composite
+def _near_limit_settings(draw: st.DrawFn) -> dict:
+    """Physics and robot settings, with substeps from half to three times the validated need."""
+    side = draw(st.sampled_from([0.05, 0.1, 0.2, 0.5, 0.7]))
+    robot = {
+        "length": side * draw(st.sampled_from([1.0, 1.4])),
+        "width": side,
+        "v_max": draw(st.sampled_from([0.5, 2.0, 5.0, 10.0])),
+        "a_lin": draw(st.sampled_from([0.5, 2.0, 20.0])),
+        "mass": draw(st.sampled_from([1.0, 20.0, 100.0, 10_000.0])),
+    }
+    dt = draw(st.sampled_from([0.02, 0.1, 0.25, 0.5]))
+    # the fastest body is a robot or a 1 m/s worker; the thinnest, a robot or a 0.25 m worker
+    need = max(robot["v_max"], 1.0) * dt / (MAX_SUBSTEP_RATIO * min(side / 2, 0.25))
+    substeps = max(1, math.ceil(need * draw(st.sampled_from([0.5, 0.9, 1.0, 1.2, 3.0]))))
+    return {"robot": robot, "physics": {"dt": dt, "substeps": min(substeps, 100)}}
+
+
+def _run_near_limit(over: dict, seed: int, sim_seconds: float = 20.0) -> float:
+    """Random full-speed driving; returns the deepest shelf/wall overlap per thinnest half-size.
+
+    Asserts, at every step, that no robot or worker centre left the site or entered a shelf
+    cell and that no footprint corner is more than the thinnest half-size outside the site.
+    """
+    base = {
+        "layout": "small_warehouse_12x12", "n_robots": 4, "max_cycles": 100_000,
+        "tasks": {"mode": "handling"}, "obstacles": {"n_workers": 2},
+    }  # fmt: skip
+    cfg = load_config(base | over)
+    env = acodwa_env.parallel_env(cfg)
+    try:
+        env.reset(seed=seed)
+    except TaskError:  # a large robot that does not fit the small map
+        return 0.0
+    grid = env.unwrapped.layout.grid
+    x0, y0, x1, y1 = grid.extent
+    rob = cfg.robot
+    half = min(rob.length, rob.width, 2 * cfg.obstacles.worker_radius, grid.resolution) / 2
+    policy = stress.FullSpeedActions(4, np.random.default_rng(seed), hold=5.0)
+    world = env.unwrapped.world
+    deepest = 0.0
+    n_steps = min(math.ceil(sim_seconds / cfg.physics.dt), 600, 20_000 // cfg.physics.substeps)
+    for _ in range(n_steps):
+        acts = policy()
+        env.step({a: acts[i] for i, a in enumerate(env.agents)})
+        for x, y, th in world.poses():
+            assert x0 <= x < x1 and y0 <= y < y1, f"robot centre ({x:.2f}, {y:.2f}) off the site"
+            assert not grid.occupied[grid.world_to_cell(x, y)[::-1]], "robot centre in a shelf"
+            c, s = math.cos(th), math.sin(th)
+            ex = abs(c) * rob.length / 2 + abs(s) * rob.width / 2
+            ey = abs(s) * rob.length / 2 + abs(c) * rob.width / 2
+            out = max(x0 - (x - ex), (x + ex) - x1, y0 - (y - ey), (y + ey) - y1, 0.0)
+            assert out <= half, f"a footprint corner is {out:.3f} m outside the site"
+        for o in world.obstacles:
+            ox, oy = o.body.position
+            assert x0 <= ox < x1 and y0 <= oy < y1, "a worker left the site"
+        deepest = max(deepest, float(stress.penetration(env)[:, 0].max()))
+    return deepest / half
+
+
+@settings(max_examples=EDGE_EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(over=_near_limit_settings(), seed=st.integers(0, 2**16))
+def test_settings_that_pass_validation_do_not_tunnel(over: dict, seed: int) -> None:
+    """Physics and robot settings around the substep limit: refused with the fix named, or no
+    body leaves the site and none sinks into a shelf deeper than SINK_TOLERANCE half-sizes."""
+    try:
+        depth = _run_near_limit(over, seed)
+    except ConfigError as exc:
+        event("refused")
+        assert "raise physics.substeps to >= " in str(exc) or "lower physics.dt" in str(exc)
+        return
+    event("accepted")
+    assert depth <= SINK_TOLERANCE, f"sank {depth:.2f} half-sizes into a shelf with {over}"
+
+
+def test_regression_tunnelling_settings_are_refused() -> None:
+    """dt 0.5 s at 1 substep put a robot 53 m off the site; a 5 cm robot at 10 m/s, 110 m."""
+    cases = [
+        ({"physics": {"dt": 0.5, "substeps": 1}}, 16),
+        ({"robot": {"length": 0.05, "width": 0.05, "v_max": 10, "a_lin": 20}}, None),
+        ({"physics": {"substeps": 1}}, 4),
+        ({"physics": {"dt": 1.0}}, 32),
+    ]
+    for over, need in cases:
+        with pytest.raises(ConfigError) as info:
+            load_config(over)
+        msg = str(info.value)
+        if need is None:
+            assert "lower physics.dt (at most 0.0625 s at 100 substeps)" in msg, msg
+        else:
+            assert f"raise physics.substeps to >= {need}" in msg, msg
+            deeper = load_config(over, {"physics.substeps": need})  # the fix named is enough
+            assert deeper.physics.substeps == need
+
+
+def test_regression_feather_robot_is_refused() -> None:
+    """robot.mass=1e-300 was accepted and the robot never moved (its inertia underflows)."""
+    with pytest.raises(ConfigError, match=r"robot\.mass.*greater than or equal to 1"):
+        load_config(None, ["robot.mass=1e-300"])
 
 
 # ----------------------------------------------------------------------------- sweeps

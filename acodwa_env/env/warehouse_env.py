@@ -10,17 +10,18 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
-from acodwa_env.config import EnvConfig, load_config
+from acodwa_env.config import EnvConfig, load_config, substep_motion_problem
 from acodwa_env.env.observations import ObservationBuilder
 from acodwa_env.env.rendering import Overlay, Renderer
 from acodwa_env.env.rewards import TERMS, GoalDistance, reward_terms
 from acodwa_env.env.tasks import TaskSampler
-from acodwa_env.errors import ActionError, TaskError
+from acodwa_env.errors import ActionError, ConfigError, TaskError
 from acodwa_env.fleet import FleetChannel
 from acodwa_env.kinematics import decode_actions
 from acodwa_env.layouts import Layout, load_layout
 from acodwa_env.policy import EpisodeContext
 from acodwa_env.sim.contacts import KINDS
+from acodwa_env.sim.layout import WALL_THICKNESS
 from acodwa_env.sim.world import World
 
 
@@ -115,6 +116,13 @@ class WarehouseEnv(ParallelEnv):
         self.config = cfg
         self.render_mode = render_mode
         self.layout: Layout = load_layout(cfg.layout, resolution=cfg.cell_size)
+        statics = {
+            "half the thinnest shelf of the map": self.layout.grid.thinnest_obstacle() / 2,
+            "half the wall thickness": WALL_THICKNESS / 2,
+        }
+        problem = substep_motion_problem(cfg, statics)
+        if problem:
+            raise ConfigError(f"layout {self.layout.name!r}: {problem}")
         self.max_cycles = cfg.max_cycles
         self.possible_agents = [f"robot_{i}" for i in range(cfg.n_robots)]
         self.agent_name_mapping = {a: i for i, a in enumerate(self.possible_agents)}

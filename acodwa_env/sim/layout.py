@@ -7,6 +7,9 @@ from numpy.typing import NDArray
 
 from acodwa_env.grid import OccupancyGrid
 
+WALL_THICKNESS = 1.0
+"""Thickness of the four boundary walls, m."""
+
 
 def merge_rectangles(occupied: NDArray[np.bool_]) -> list[tuple[int, int, int, int]]:
     """Covers the occupied cells with few axis-aligned rectangles (greedy row-run merge).
@@ -60,7 +63,7 @@ def shelf_boxes(grid: OccupancyGrid) -> list[tuple[float, float, float, float]]:
 
 
 def wall_boxes(
-    grid: OccupancyGrid, thickness: float = 1.0
+    grid: OccupancyGrid, thickness: float = WALL_THICKNESS
 ) -> list[tuple[float, float, float, float]]:
     """Four boxes just outside the map extent that close the site."""
     x0, y0, x1, y1 = grid.extent
