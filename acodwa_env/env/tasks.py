@@ -85,6 +85,15 @@ class TaskSampler:
                     f"scenario {tasks.scenario} has {len(rows)} rows after offset "
                     f"{tasks.scenario_offset}, need {n} (one per robot)"
                 )
+            for i, row in enumerate(rows[:n]):
+                for what, cell in (("start", row.start), ("goal", row.goal)):
+                    if not self.grid.is_free(cell):
+                        raise TaskError(
+                            f"{tasks.scenario} line {row.line}: {what} "
+                            f"{row.file_xy(cell, self.grid.height)} of robot_{i} is a blocked "
+                            f"cell of {self.layout.name!r}; fix the row or use "
+                            "tasks.scenario_offset to skip it"
+                        )
             start_cells = [r.start for r in rows[:n]]
             goal_cells: list[Cell] | None = [r.goal for r in rows[:n]]
             starts = np.array(

@@ -65,11 +65,17 @@ class ScenarioTask:
         start: start cell (ix, iy), iy counted from the bottom.
         goal: goal cell (ix, iy).
         optimal_length: the file's octile shortest-path length, in cells.
+        line: the row's line number in the file (1 = the ``version`` line).
     """
 
     start: Cell
     goal: Cell
     optimal_length: float
+    line: int = 0
+
+    def file_xy(self, cell: Cell, height: int) -> tuple[int, int]:
+        """``cell`` as the file writes it: (x, y) with y counted from the top row."""
+        return cell[0], height - 1 - cell[1]
 
 
 def _read_text(path: Path) -> str:
@@ -232,7 +238,8 @@ def load_movingai_scen(path: str | Path, layout: Layout | None = None) -> list[S
         The tasks in file order (the usual MAPF use takes the first N as N agents).
 
     Raises:
-        LayoutError: on a damaged row or a size mismatch with ``layout``.
+        LayoutError: on a damaged row, a start or goal off the row's map, or a size mismatch
+            with ``layout``. (A start or goal on a blocked cell is the task's TaskError.)
     """
     path = Path(path)
     lines = _read_text(path).splitlines()
@@ -256,7 +263,13 @@ def load_movingai_scen(path: str | Path, layout: Layout | None = None) -> list[S
                 f"{path} line {n}: scenario is for a {w}x{h} map, layout {layout.name!r} is "
                 f"{layout.grid.width}x{layout.grid.height}"
             )
-        tasks.append(ScenarioTask((sx, h - 1 - sy), (gx, h - 1 - gy), opt))
+        for what, x, y in (("start", sx, sy), ("goal", gx, gy)):
+            if not (0 <= x < w and 0 <= y < h):
+                raise LayoutError(
+                    f"{path} line {n}: {what} ({x}, {y}) is off the {w}x{h} map (x must be in "
+                    f"0..{w - 1}, y in 0..{h - 1}); fix or drop the row"
+                )
+        tasks.append(ScenarioTask((sx, h - 1 - sy), (gx, h - 1 - gy), opt, n))
     return tasks
 
 
