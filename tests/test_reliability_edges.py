@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
@@ -81,3 +82,100 @@ def test_regression_scenario_goal_one_cell_off_the_map(tmp_path: Path) -> None:
         env = acodwa_env.parallel_env(layout=str(mp), n_robots=1, tasks={"scenario": str(scen)})
         with pytest.raises(LayoutError, match=rf"line 2: goal \(1, {goal_y}\) is off the 4x3"):
             env.reset(seed=0)
+
+
+# ----------------------------------------------------------------------------- handling goals
+TWO_ROOMS = ["....#....", "....#....", "S...#...."]  # sealed by the shelf column; one station
+TWO_ROOMS_BOTH = ["....#....", "....#....", "S...#...S"]
+
+
+def _two_rooms(folder: Path, rows: list[str]) -> str:
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "two_rooms.txt"
+    path.write_text("\n".join(rows) + "\n")
+    return str(path)
+
+
+def test_regression_room_without_station_is_refused(tmp_path: Path) -> None:
+    """A robot in the room without a station was sent to the other, sealed room (8 of 12
+    seeds), with a finite 2.13 m 'shortest path'; a robot that never moved got 2 tasks."""
+    layout = _two_rooms(tmp_path, TWO_ROOMS)
+    env = acodwa_env.parallel_env(
+        layout=layout, n_robots=1,
+        tasks={"mode": "handling", "starts": [[6.5, 1.5, 0.0]], "min_distance": 0},
+    )  # fmt: skip
+    with pytest.raises(TaskError, match=r"robot_0 starts in cell \(6, 1\).*no reachable drop-off"):
+        env.reset(seed=0)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_handling_goals_stay_in_the_room_and_progress_is_geodesic(
+    seed: int, tmp_path: Path
+) -> None:
+    """Both rooms have a station: every goal handed out lies in the robot's room, is never its
+    current cell, and its distance is finite; a robot that stands still earns no task."""
+    layout = _two_rooms(tmp_path, TWO_ROOMS_BOTH)
+    env = acodwa_env.parallel_env(
+        layout=layout, n_robots=2, max_cycles=300, tasks={"mode": "handling", "min_distance": 0},
+    )  # fmt: skip
+    env.reset(seed=seed)
+    u = env.unwrapped
+    grid = u.layout.grid
+    rng = np.random.default_rng(seed)
+    rooms = [u._sampler._reachable(grid.world_to_cell(*p[:2])) for p in u.world.poses()]
+    still = int(rng.integers(2))  # this robot never moves
+    tasks = np.zeros(2, dtype=int)
+    for _ in range(300):
+        acts = {a: rng.uniform(-1, 1, 2) for a in env.agents}
+        acts[f"robot_{still}"] = np.zeros(2)
+        _, _, _, _, infos = env.step(acts)
+        for a, info in infos.items():
+            i = u.agent_name_mapping[a]
+            gx, gy = grid.world_to_cell(*info["goal"])
+            assert rooms[i][gy, gx], f"{a} was sent to the other room"
+            if info["reached_goal"]:
+                here = grid.world_to_cell(*info["pose"][:2])
+                assert (gx, gy) != here, f"{a} was given its own cell as the next goal"
+            tasks[i] = info["tasks_completed"]
+        assert np.isfinite(u._dist).all()
+        if not env.agents:
+            break
+    start_still = u._starts[still, :2]
+    first_goal = u.episode_context(f"robot_{still}").goal
+    if np.hypot(*(start_still - first_goal)) > u.config.tasks.goal_tolerance:
+        assert tasks[still] == 0, "a robot that never moved was credited a task"
+
+
+@settings(max_examples=60, deadline=None)
+@given(task_index=st.integers(0, 9), cell=st.sampled_from([(0, 0), (3, 2), (5, 1), (8, 0)]))
+def test_next_handling_goal_is_another_cell_of_the_room(
+    task_index: int, cell: tuple[int, int], tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    """Directly: the next goal is in the room of the goal reached and is neither that cell nor
+    the robot's; a drop-off turn gives a station when the room has one."""
+    layout = _two_rooms(tmp_path_factory.getbasetemp() / "rooms", TWO_ROOMS_BOTH)
+    env = acodwa_env.parallel_env(
+        layout=layout, n_robots=1, tasks={"mode": "handling", "min_distance": 0}
+    )
+    env.reset(seed=task_index)
+    u = env.unwrapped
+    grid = u.layout.grid
+    g = u._sampler.next_handling_goal(task_index, cell, cell)
+    gc = grid.world_to_cell(*g)
+    assert gc != cell and u._sampler._reachable(cell)[gc[1], gc[0]]
+    if task_index % 2 == 1:
+        stations = {tuple(int(v) for v in c) for c in u.layout.stations}
+        assert gc in stations or cell in stations
+
+
+def test_regression_no_straight_line_distance_across_sealed_rooms(tmp_path: Path) -> None:
+    """The goal distance fell back to the straight line (2.13 m through the shelf column) when
+    the goal was in another room; now it is inf, and the env credits no progress towards it."""
+    from acodwa_env.env.rewards import GoalDistance
+    from acodwa_env.layouts import load_layout
+
+    grid = load_layout(_two_rooms(tmp_path, TWO_ROOMS)).grid
+    gd = GoalDistance(grid)
+    d = gd.distance(np.array([[3.5, 1.5], [5.5, 1.5]]), np.array([[0.5, 0.5], [0.5, 0.5]]))
+    assert d[0] == pytest.approx(2 + 2**0.5)  # two straight cells and a diagonal
+    assert d[1] == np.inf

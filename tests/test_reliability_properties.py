@@ -449,7 +449,8 @@ _CELLS = ".#@TOGPS"
 
 
 def _try_env(spec: str) -> None:
-    """Builds and resets a 1-robot env on a loaded layout: ok, or TaskError/LayoutError."""
+    """Builds and resets a 1-robot env on a loaded layout: ok, TaskError/LayoutError, or the
+    ConfigError asking for more substeps."""
     try:
         env = acodwa_env.parallel_env(layout=spec, n_robots=1, tasks={"min_distance": 0.0})
         obs, _ = env.reset(seed=0)
@@ -458,6 +459,9 @@ def _try_env(spec: str) -> None:
         event("env stepped")
     except (TaskError, LayoutError) as exc:
         event(f"env {type(exc).__name__}")
+    except ConfigError as exc:  # shelves too thin for the default substeps (a fine Nav2 map)
+        assert "raise physics.substeps" in str(exc) or "lower physics.dt" in str(exc), str(exc)
+        event("env ConfigError (substeps)")
 
 
 _RECT_ROWS = st.tuples(st.integers(1, 9), st.integers(1, 7)).flatmap(

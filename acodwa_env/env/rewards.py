@@ -66,7 +66,7 @@ class GoalDistance:
         return f
 
     def distance(self, xy: NDArray[np.float64], goals: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Shortest-path distance (n,) from points (n, 2) to goals (n, 2)."""
+        """Shortest-path distance (n,) from points (n, 2) to goals (n, 2); inf if unreachable."""
         g = self.grid
         if len(xy) == 0:
             return np.zeros(0)
@@ -100,9 +100,7 @@ def _geodesic(xy, goals, stack, res, ox, oy):
                         wy = oy + (ny + 0.5) * res
                         d = f + np.hypot(xy[i, 0] - wx, xy[i, 1] - wy)
                         best = min(best, d)
-        if not np.isfinite(best):
-            best = np.hypot(xy[i, 0] - goals[i, 0], xy[i, 1] - goals[i, 1])
-        out[i] = best
+        out[i] = best  # inf when the goal is in another room: no straight-line stand-in
     return out
 
 

@@ -139,7 +139,29 @@ class TaskSampler:
                     f"goal {tuple(np.round(goals[i], 3))} of robot_{i} cannot be reached from "
                     f"its start {tuple(np.round(starts[i, :2], 3))}: it is enclosed by shelves"
                 )
+        if tasks.mode == "handling":
+            for i, c in enumerate(start_cells):
+                self._check_station_reachable(i, c)
         return starts, goals, start_cells
+
+    def _check_station_reachable(self, robot: int, start: Cell) -> None:
+        """Handling mode needs a drop-off station and a second cell in the robot's room."""
+        mask = self._reachable(start)
+        stations = self.stations[mask[self.stations[:, 1], self.stations[:, 0]]]
+        x, y = self.grid.cell_to_world(start)
+        where = f"robot_{robot} starts in cell {start} ({x:.2f}, {y:.2f} m)"
+        if len(stations) == 0:
+            kind = "'S' station" if len(self.layout.stations) else "free cell facing a shelf"
+            raise TaskError(
+                f"{where}, a room with no reachable drop-off station (no {kind} can be reached "
+                "from it) in handling mode; add an 'S' cell to that room, move the start, or "
+                "use tasks.mode=single"
+            )
+        if int(mask.sum()) < 2:
+            raise TaskError(
+                f"{where}, a room of one cell: handling mode has no next goal to give; move the "
+                "start or use tasks.mode=single"
+            )
 
     def _reachable(self, start: Cell) -> NDArray[np.bool_]:
         cache = self._cache
@@ -172,25 +194,37 @@ class TaskSampler:
         c = cand[self.rng.integers(len(cand))]
         return int(c[0]), int(c[1])
 
-    def next_handling_goal(self, task_index: int, here: Cell) -> NDArray[np.float64]:
+    def next_handling_goal(self, task_index: int, here: Cell, reached: Cell) -> NDArray[np.float64]:
         """The goal after ``task_index`` completed tasks: drop-off after pick-up and back.
+
+        The goal lies in the room of the goal just reached (the reset checked that the room has
+        a drop-off station) and is neither that cell nor the robot's own. When the pool of the
+        turn (stations or pick-ups) has no such cell, the other pool is used, then any other
+        free cell of the room.
 
         Args:
             task_index: number of tasks the robot has completed.
-            here: the robot's current cell (the next goal is a different cell).
+            here: the robot's current cell.
+            reached: the cell of the goal just reached (free; in the robot's room).
 
         Returns:
             The next goal (x, y).
         """
-        pool = self.stations if task_index % 2 == 1 else self.pickups
-        mask = self._reachable(here)
-        ok = pool[
-            mask[pool[:, 1], pool[:, 0]] & ((pool[:, 0] != here[0]) | (pool[:, 1] != here[1]))
-        ]
-        if len(ok) == 0:
-            ok = self.free
-        c = ok[self.rng.integers(len(ok))]
-        return np.array(self.grid.cell_to_world((int(c[0]), int(c[1]))))
+        mask = self._reachable(reached)
+        room = np.argwhere(mask)[:, ::-1]
+        first, second = (
+            (self.stations, self.pickups) if task_index % 2 == 1 else (self.pickups, self.stations)
+        )
+        for pool in (first, second, room):
+            ok = pool[
+                mask[pool[:, 1], pool[:, 0]]
+                & ((pool[:, 0] != here[0]) | (pool[:, 1] != here[1]))
+                & ((pool[:, 0] != reached[0]) | (pool[:, 1] != reached[1]))
+            ]
+            if len(ok):
+                c = ok[self.rng.integers(len(ok))]
+                return np.array(self.grid.cell_to_world((int(c[0]), int(c[1]))))
+        raise TaskError(f"the room of cell {reached} has no cell for a next goal")  # reset checks
 
     def obstacle_cells(self, n: int, avoid: list[Cell]) -> list[Cell]:
         """Distinct free start cells for ``n`` moving obstacles, not next to any robot start."""

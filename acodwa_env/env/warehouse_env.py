@@ -326,13 +326,19 @@ class WarehouseEnv(ParallelEnv):
         d_goal = np.hypot(poses[:, 0] - self._goals[:, 0], poses[:, 1] - self._goals[:, 1])
         reached = self._alive & (d_goal <= cfg.tasks.goal_tolerance)
         dist_now = self._goal_distance.distance(poses[:, :2], self._goals)
-        progress = self._dist - dist_now
+        # geodesic only: no progress is credited towards a goal that cannot be reached
+        both = np.isfinite(self._dist) & np.isfinite(dist_now)
+        progress = np.where(both, self._dist - np.where(both, dist_now, 0.0), 0.0)
         handling = cfg.tasks.mode == "handling"
         if handling and reached.any():
+            grid = self.layout.grid
             for i in np.flatnonzero(reached):
                 self._tasks_done[i] += 1
-                here = self.layout.grid.world_to_cell(poses[i, 0], poses[i, 1])
-                self._goals[i] = self._sampler.next_handling_goal(int(self._tasks_done[i]), here)
+                here = grid.world_to_cell(poses[i, 0], poses[i, 1])
+                goal = grid.world_to_cell(self._goals[i, 0], self._goals[i, 1])
+                self._goals[i] = self._sampler.next_handling_goal(
+                    int(self._tasks_done[i]), here, goal
+                )
             dist_now = self._goal_distance.distance(poses[:, :2], self._goals)
         elif reached.any():
             self._tasks_done[reached] += 1
