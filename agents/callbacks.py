@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -23,6 +24,7 @@ from tqdm import tqdm
 
 from acodwa_env import metrics as _metrics
 from acodwa_env.env import WarehouseEnv
+from acodwa_env.errors import CheckpointError
 from acodwa_env.policy import Policy, agent_seed
 
 EVAL_FIELDS = (
@@ -128,11 +130,23 @@ class RunState:
 
     def __init__(self, folder: Path) -> None:
         self.path = folder / "state.json"
-        data = json.loads(self.path.read_text()) if self.path.is_file() else {}
-        self.best: list[float] | None = data.get("best")
-        self.wall_s: float = float(data.get("wall_s", 0.0))
-        self.last_checkpoint: str | None = data.get("last_checkpoint")
-        self.timesteps: int = int(data.get("timesteps", 0))
+        try:
+            data = json.loads(self.path.read_text()) if self.path.is_file() else {}
+            if not isinstance(data, dict):
+                raise TypeError(f"a JSON object is expected, got {type(data).__name__}")
+            best = data.get("best")
+            self.best: list[float] | None = None if best is None else [float(v) for v in best]
+            self.wall_s: float = float(data.get("wall_s", 0.0))
+            last = data.get("last_checkpoint")
+            if last is not None and not isinstance(last, str):
+                raise TypeError(f"last_checkpoint must be a path, got {last!r}")
+            self.last_checkpoint: str | None = last
+            self.timesteps: int = int(data.get("timesteps", 0))
+        except (OSError, UnicodeDecodeError, ValueError, TypeError) as exc:
+            raise CheckpointError(
+                f"{self.path} is damaged ({type(exc).__name__}: {exc}); restore it, or pass "
+                "--overwrite to start the run over"
+            ) from None
 
     def save(self) -> None:
         """Writes the state atomically."""
@@ -204,7 +218,9 @@ class CheckpointAndEvalCallback(BaseCallback):
         """Saves ``checkpoints/ckpt_<steps>.zip`` and records it as the resume point."""
         steps = int(self.model.num_timesteps)
         path = self.folder / "checkpoints" / f"ckpt_{steps:09d}.zip"
-        self.model.save(path)
+        tmp = path.with_name(f".{path.stem}.tmp.zip")  # a kill mid-save leaves no half zip
+        self.model.save(tmp)
+        os.replace(tmp, path)
         self.state.last_checkpoint = str(path.relative_to(self.folder))
         self.state.timesteps = steps
         self.state.wall_s = self._wall()

@@ -13,8 +13,9 @@ config), ``checkpoints/ckpt_<steps>.zip`` (every ``checkpoint_every``), ``final_
 learning curve), ``logs/session_<k>/`` (SB3 ``progress.csv`` and TensorBoard events),
 ``state.json`` (resume point, best score, wall time).
 
-``--resume`` continues from the last checkpoint with its timestep count, curriculum stage and
-best score.
+``--resume`` continues from the last intact checkpoint with its timestep count, curriculum
+stage and best score (``agents.resume``: what may change on resume, damaged checkpoints, the
+learning curve). On a finished run it says so and exits 0; raise ``total_timesteps`` to extend.
 """
 
 from __future__ import annotations
@@ -188,41 +189,74 @@ def _prepare_folder(cfg: TrainConfig, resume: bool, overwrite: bool) -> Path:
     return out
 
 
-def train(cfg: TrainConfig, *, resume: bool = False, overwrite: bool = False) -> Path:
+def train(
+    cfg: TrainConfig, *, resume: bool = False, overwrite: bool = False, allow_ppo: bool = False
+) -> Path:
     """Trains (or resumes) a run; returns the run folder.
 
     Args:
         cfg: the validated config.
-        resume: continue from the last checkpoint of ``cfg.output_dir``.
+        resume: continue from the last intact checkpoint of ``cfg.output_dir``.
         overwrite: delete an earlier run in the folder.
+        allow_ppo: on resume, apply PPO hyper-parameters that differ from the run's.
 
     Returns:
         The run folder.
+
+    Raises:
+        ConfigError: a resume that changes the run (the changed keys are named).
+        CheckpointError: a damaged ``state.json``, or no checkpoint that loads.
     """
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.logger import configure
 
     from agents.callbacks import CheckpointAndEvalCallback, RunState, TqdmCallback
+    from agents.resume import (
+        check_resume_changes,
+        checkpoints_newest_first,
+        load_latest_intact,
+        trim_learning_curve,
+    )
 
     torch.set_num_threads(cfg.torch_threads)
     out = _prepare_folder(cfg, resume, overwrite)
     state = RunState(out)
+    changes: dict[str, Any] = {}
     if resume:
         saved = load_train_config(out / "config.yaml")
-        if saved.agent != cfg.agent or saved.env != cfg.env:
-            raise ConfigError(
-                f"--resume: {out} was trained with agent/env {saved.agent}/{saved.env}"
+        changes = check_resume_changes(saved.model_dump(), cfg.model_dump(), allow_ppo=allow_ppo)
+        if state.timesteps >= cfg.total_timesteps and (out / "final_model.zip").is_file():
+            print(
+                f"{out} is finished: trained to {state.timesteps} steps, total_timesteps is "
+                f"{cfg.total_timesteps}; nothing to do (raise total_timesteps to extend it)"
             )
-    (out / "config.yaml").write_text(yaml.safe_dump(cfg.model_dump(), sort_keys=False))
+            return out
     target = env_config(cfg)
     meta = checkpoint_metadata(cfg, target)
+    model = None
+    if resume and not checkpoints_newest_first(out, None):  # killed before the first one
+        trim_learning_curve(out, 0)
+        print(f"resuming {out}: no checkpoint saved yet, training from 0 steps")
+    elif resume:
+        model, ckpt = load_latest_intact(
+            out, state.last_checkpoint, lambda p: PPO.load(str(p), device=cfg.device, **changes)
+        )
+        model.acodwa = meta
+        steps = int(model.num_timesteps)
+        if ckpt != out / str(state.last_checkpoint) or steps != state.timesteps:
+            state.last_checkpoint, state.timesteps = str(ckpt.relative_to(out)), steps
+            state.save()
+        dropped = trim_learning_curve(out, steps)
+        print(
+            f"resuming {out} from {ckpt.name} at {steps} steps, training to "
+            f"{cfg.total_timesteps}"
+            + (f"; dropped {dropped} learning-curve rows after {steps}" if dropped else "")
+            + (f"; new PPO values {changes}" if changes else "")
+        )
+    (out / "config.yaml").write_text(yaml.safe_dump(cfg.model_dump(), sort_keys=False))
     session = len(list((out / "logs").glob("session_*"))) if (out / "logs").is_dir() else 0
     logger = configure(str(out / "logs" / f"session_{session}"), ["csv", "tensorboard"])
-    model = None
-    if resume and state.last_checkpoint:
-        model = PPO.load(str(out / state.last_checkpoint), device=cfg.device)
-        model.acodwa = meta
     cb = CheckpointAndEvalCallback(
         out, state, cfg.checkpoint_every, cfg.eval.every, make_evaluator(cfg, target)
     )
@@ -246,6 +280,9 @@ def train(cfg: TrainConfig, *, resume: bool = False, overwrite: bool = False) ->
         finally:
             venv.close()
     if model is not None:
+        if getattr(cb, "model", None) is None:  # no stage left to learn: killed at the end
+            model.set_logger(logger)
+            cb.init_callback(model)
         cb.save_checkpoint()
         model.save(out / "final_model.zip")
         if not (out / "best_model.zip").is_file():
@@ -261,6 +298,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("overrides", nargs="*", help="dotted overrides, e.g. ppo.learning_rate=1e-4")
     p.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
     p.add_argument("--overwrite", action="store_true", help="replace an earlier run")
+    p.add_argument(
+        "--allow-changed-ppo",
+        action="store_true",
+        help="with --resume: continue with PPO hyper-parameters that differ from the run's",
+    )
     p.add_argument("--output", help="run folder (default runs/train/<name>)")
     p.add_argument("--total-timesteps", type=int, help="agent-steps to train (total)")
     p.add_argument("--seed", type=int, help="seed")
@@ -287,7 +329,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_intermixed_args(argv)
     try:
         cfg = resolve_config(args)
-        train(cfg, resume=args.resume, overwrite=args.overwrite)
+        train(cfg, resume=args.resume, overwrite=args.overwrite, allow_ppo=args.allow_changed_ppo)
     except AcodwaError as exc:
         print(f"acodwa-train: error: {exc}", file=sys.stderr)
         return 2

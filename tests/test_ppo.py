@@ -246,3 +246,118 @@ def test_curriculum_stages_are_cut_at_the_budget():
     assert stages(cfg) == [(100, {"max_cycles": 10}), (300, {"max_cycles": 20})]
     with pytest.raises(ConfigError, match="must increase"):
         load_train_config(TINY | {"curriculum": [{"until_timesteps": 5}, {"until_timesteps": 5}]})
+
+
+# ----------------------------------------------------------------------------- resume edges
+def _copy_run(tiny_run: Path, tmp_path: Path) -> Path:
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    return run
+
+
+def _config_file(tmp_path: Path, data: dict) -> str:
+    import yaml
+
+    path = tmp_path / "train.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return str(path)
+
+
+def _curve_steps(run: Path) -> list[int]:
+    import csv
+
+    with (run / "eval.csv").open() as fh:
+        return [int(r["timesteps"]) for r in csv.DictReader(fh)]
+
+
+def test_resume_of_a_finished_run_says_so_and_exits_cleanly(tiny_run, tmp_path, capsys):
+    """It crashed: AttributeError 'CheckpointAndEvalCallback' object has no attribute 'model'."""
+    run = _copy_run(tiny_run, tmp_path)
+    before = {p: p.read_bytes() for p in sorted(run.rglob("*")) if p.is_file()}
+    cfg = load_train_config(TINY | {"output": str(run)})
+    assert train(cfg, resume=True) == run
+    assert "is finished: trained to 512 steps" in capsys.readouterr().out
+    assert {p: p.read_bytes() for p in sorted(run.rglob("*")) if p.is_file()} == before
+    assert main([_config_file(tmp_path, TINY | {"output": str(run)}), "--resume"]) == 0
+    assert "nothing to do (raise total_timesteps to extend it)" in capsys.readouterr().out
+
+
+def test_resume_with_changed_ppo_hyperparameters_is_refused(tiny_run, tmp_path, capsys):
+    """New PPO values were silently ignored while config.yaml recorded them."""
+    run = _copy_run(tiny_run, tmp_path)
+    saved = (run / "config.yaml").read_text()
+    changed = TINY | {"output": str(run), "total_timesteps": 768}
+    changed = changed | {"ppo": TINY["ppo"] | {"learning_rate": 1e-4, "n_epochs": 2}}
+    with pytest.raises(ConfigError, match=r"ppo\.learning_rate: 0\.0003 -> 0\.0001; ppo\.n_epochs"):
+        train(load_train_config(changed), resume=True)
+    with pytest.raises(ConfigError, match=r"n_envs cannot change"):  # even when allowed
+        train(load_train_config(changed | {"n_envs": 3}), resume=True, allow_ppo=True)
+    assert (run / "config.yaml").read_text() == saved  # nothing recorded
+    assert main([_config_file(tmp_path, changed), "--resume"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "pass --allow-changed-ppo" in err[0]
+
+
+def test_allowed_ppo_changes_reach_the_loaded_model(tiny_run):
+    """--allow-changed-ppo passes the new values to PPO.load, which rebuilds the schedules."""
+    from stable_baselines3 import PPO
+
+    from agents.resume import check_resume_changes
+
+    saved = load_train_config(tiny_run / "config.yaml").model_dump()
+    new = load_train_config(TINY | {"ppo": TINY["ppo"] | {"learning_rate": 1e-4}}).model_dump()
+    new["output"] = saved["output"]
+    changes = check_resume_changes(saved, new, allow_ppo=True)
+    assert changes == {"learning_rate": 1e-4}
+    model = PPO.load(str(tiny_run / "final_model.zip"), device="cpu", **changes)
+    assert model.learning_rate == 1e-4 and model.lr_schedule(0.5) == pytest.approx(1e-4)
+
+
+def test_resume_skips_a_truncated_checkpoint_and_never_repeats_a_timestep(tiny_run, tmp_path):
+    """A cut last checkpoint gave a raw "wasn't a zip-file"; the curve repeated a timestep."""
+    run = _copy_run(tiny_run, tmp_path)
+    last = run / json.loads((run / "state.json").read_text())["last_checkpoint"]
+    last.write_bytes(last.read_bytes()[: last.stat().st_size // 2])
+    assert _curve_steps(run) == [256, 512]  # the 512 row belongs to the lost checkpoint
+    cfg = load_train_config(TINY | {"output": str(run), "total_timesteps": 768})
+    with pytest.warns(UserWarning, match=r"ckpt_000000512\.zip cannot be loaded"):
+        train(cfg, resume=True)
+    steps = _curve_steps(run)
+    assert steps == sorted(set(steps)) and steps[0] == 256 and steps[-1] >= 768, steps
+    assert json.loads((run / "state.json").read_text())["timesteps"] >= 768
+
+
+@pytest.mark.parametrize(
+    "damage", ["{", "[]", '{"timesteps": "many"}', '{"last_checkpoint": 3}', b"\xff\xfe"]
+)
+def test_damaged_state_json_is_a_checkpoint_error(tiny_run, tmp_path, capsys, damage):
+    run = _copy_run(tiny_run, tmp_path)
+    state = run / "state.json"
+    state.write_bytes(damage if isinstance(damage, bytes) else damage.encode())
+    with pytest.raises(CheckpointError, match=r"state\.json is damaged"):
+        train(load_train_config(TINY | {"output": str(run)}), resume=True)
+    assert main([_config_file(tmp_path, TINY | {"output": str(run)}), "--resume"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "state.json is damaged" in err[0]
+
+
+def test_no_intact_checkpoint_is_a_checkpoint_error(tiny_run, tmp_path):
+    run = _copy_run(tiny_run, tmp_path)
+    for p in (run / "checkpoints").glob("*.zip"):
+        p.write_bytes(b"PK\x03\x04 cut")
+    cfg = load_train_config(TINY | {"output": str(run), "total_timesteps": 768})
+    with pytest.warns(UserWarning), pytest.raises(CheckpointError, match="no checkpoint in"):
+        train(cfg, resume=True)
+
+
+def test_resume_with_allowed_ppo_changes_trains_with_them(tiny_run, tmp_path):
+    from stable_baselines3 import PPO
+
+    run = _copy_run(tiny_run, tmp_path)
+    changed = TINY | {"output": str(run), "total_timesteps": 768}
+    changed = changed | {"ppo": TINY["ppo"] | {"learning_rate": 1e-4}}
+    train(load_train_config(changed), resume=True, allow_ppo=True)
+    assert PPO.load(str(run / "final_model.zip"), device="cpu").learning_rate == 1e-4
+    assert "learning_rate: 0.0001" in (run / "config.yaml").read_text()
