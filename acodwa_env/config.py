@@ -13,7 +13,15 @@ from pathlib import Path
 from typing import Any, Literal, TypeVar
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 from acodwa_env.errors import ConfigError
 from acodwa_env.kinematics import DriveLimits
@@ -36,6 +44,15 @@ class FrozenConfig(BaseModel):
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _no_bool_numbers(cls, value: Any, info: ValidationInfo) -> Any:
+        # pydantic's lax mode reads True as 1: n_robots=True would build one robot
+        field = cls.model_fields.get(info.field_name or "")
+        if isinstance(value, bool) and field is not None and field.annotation in (int, float):
+            raise ValueError(f"a number is expected, not the boolean {value}")
+        return value
 
 
 class RobotConfig(FrozenConfig):
@@ -460,10 +477,15 @@ def load_model(
         data = source.model_dump()
     elif isinstance(source, Mapping):
         data = dict(source)
-    else:
+    elif isinstance(source, (str, Path)):
         path = Path(source)
         where = f" in {path}"
         data = read_yaml_mapping(path, file)
+    else:
+        raise ConfigError(
+            f"{what}: expected a YAML path, a mapping, a config ({model.__name__}) or None, got "
+            f"{type(source).__name__} {source!r} (keyword arguments such as n_robots=4 go by name)"
+        )
     if overrides:
         data = deep_merge(data, parse_overrides(overrides))
     try:

@@ -26,14 +26,33 @@ def _seeds(text: str) -> list[int] | dict[str, int]:
     try:
         if ":" in text:
             a, b = text.split(":", 1)
-            return list(range(int(a), int(b)))
-        if "," in text:
-            return [int(s) for s in _csv(text)]
-        return {"count": int(text), "base": 0}
+            seeds: list[int] | dict[str, int] = list(range(int(a), int(b)))
+        elif "," in text:
+            seeds = [int(s) for s in _csv(text)]
+        else:
+            seeds = {"count": int(text), "base": 0}
     except ValueError:
         raise argparse.ArgumentTypeError(
             f"--seeds {text!r}: give a count (5), a list (3,7,9) or a range (10:20)"
         ) from None
+    if not seeds or (isinstance(seeds, dict) and seeds["count"] < 1):
+        raise argparse.ArgumentTypeError(
+            f"--seeds {text!r} selects no seed; a range a:b needs a < b (10:20), a count >= 1"
+        )
+    if isinstance(seeds, list) and min(seeds) < 0:
+        raise argparse.ArgumentTypeError(f"--seeds {text!r}: seeds are >= 0")
+    return seeds
+
+
+def _positive(text: str) -> int:
+    """An int >= 1 (``--workers``, ``--episodes``, ``--limit``)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} is not >= 1")
+    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -51,8 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --resume: cut a damaged results file back to its last verified episode",
     )
     p.add_argument("--overwrite", action="store_true", help="delete earlier outputs in the folder")
-    p.add_argument("--workers", type=int, help="parallel local processes")
-    p.add_argument("--episodes", type=int, help="use only the first N seeds")
+    p.add_argument("--workers", type=_positive, help="parallel local processes (>= 1)")
+    p.add_argument("--episodes", type=_positive, help="use only the first N seeds")
     p.add_argument("--seeds", type=_seeds, help="seeds: a count, a list or a range")
     p.add_argument(
         "--policies",
@@ -62,7 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenarios", type=_csv, help="comma-separated scenario names to run")
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--address", help="Ray cluster address (with --backend ray)")
-    p.add_argument("--limit", type=int, help="run at most N new episodes, then stop")
+    p.add_argument("--limit", type=_positive, help="run at most N new episodes, then stop")
     p.add_argument("--no-plots", action="store_true", help="skip plots and video")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return p  # fmt: skip

@@ -15,7 +15,8 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 import acodwa_env
-from acodwa_env.errors import LayoutError, TaskError
+from acodwa_env.config import load_config
+from acodwa_env.errors import ActionError, ConfigError, LayoutError, TaskError
 
 # ----------------------------------------------------------------------------- scenario files
 MAP_ROWS = ["..@.", "....", ".@.."]  # MovingAI rows, (0, 0) the upper-left cell
@@ -179,3 +180,107 @@ def test_regression_no_straight_line_distance_across_sealed_rooms(tmp_path: Path
     d = gd.distance(np.array([[3.5, 1.5], [5.5, 1.5]]), np.array([[0.5, 0.5], [0.5, 0.5]]))
     assert d[0] == pytest.approx(2 + 2**0.5)  # two straight cells and a diagonal
     assert d[1] == np.inf
+
+
+# ----------------------------------------------------------------------------- API types
+@pytest.mark.parametrize(
+    ("key", "value"), [("n_robots", True), ("max_cycles", False), ("robot.v_max", True)]
+)
+def test_regression_booleans_are_not_numbers(key: str, value: bool) -> None:
+    """n_robots=True built one robot (pydantic's lax mode reads True as 1)."""
+    with pytest.raises(ConfigError, match=rf"{key}: .*not the boolean {value}"):
+        load_config(None, {key: value})
+
+
+@pytest.mark.parametrize("source", [42, 3.5, [1, 2], b"default.yaml"])
+def test_regression_config_source_of_the_wrong_type(source: object) -> None:
+    """parallel_env(42) raised an unclear TypeError from pathlib."""
+    with pytest.raises(ConfigError, match=r"expected a YAML path, a mapping, a config"):
+        acodwa_env.parallel_env(source)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.one_of(
+        st.integers(max_value=-1), st.floats(), st.text(max_size=3), st.booleans(),
+        st.just(np.float64(2.0)), st.lists(st.integers(0, 3), max_size=2),
+    )
+)  # fmt: skip
+def test_bad_seeds_are_config_errors(seed: object) -> None:
+    """Seeds -1, 1.5 and "abc" gave bare numpy errors; ints >= 0 (numpy ones too) work."""
+    env = _small_env()
+    with pytest.raises(ConfigError, match=r"reset\(seed=.*a seed is an int >= 0 or None"):
+        env.reset(seed=seed)
+    env.reset(seed=np.int64(3))
+    env.reset(seed=2**70)
+
+
+def _small_env(max_cycles: int = 100) -> object:
+    return acodwa_env.parallel_env(layout="open_10x10", n_robots=2, max_cycles=max_cycles)
+
+
+@pytest.mark.parametrize(
+    ("action", "ok"),
+    [
+        (np.array(["0.5", "0.1"], dtype=object), False),
+        (np.array([0.5, "x"], dtype=object), False),
+        (np.array([0.5, None], dtype=object), False),
+        (np.array([b"1", 0.0], dtype=object), False),
+        (np.array([0.5, 1], dtype=object), True),
+        (np.array([True, np.float32(0.5)], dtype=object), True),
+    ],
+)
+def test_regression_object_arrays_of_strings_are_action_errors(action: object, ok: bool) -> None:
+    """Object arrays of strings were parsed ("0.5" -> 0.5); the docs say they are errors."""
+    env = _small_env()
+    env.reset(seed=0)
+    acts = {"robot_0": action, "robot_1": np.zeros(2)}
+    if ok:
+        env.step(acts)
+        assert env.unwrapped.num_cycles == 1
+    else:
+        with pytest.raises(ActionError, match="robot_0 is not a real number array"):
+            env.step(acts)
+        assert env.unwrapped.num_cycles == 0
+
+
+def test_regression_step_after_the_episode_does_not_advance_time() -> None:
+    """step() with every agent done advanced time past max_cycles; now five empty dicts."""
+    env = _small_env(max_cycles=3)
+    env.reset(seed=0)
+    while env.agents:
+        env.step({a: np.zeros(2) for a in env.agents})
+    t = env.unwrapped.world.time
+    for _ in range(3):
+        assert env.step({}) == ({}, {}, {}, {}, {})
+    assert env.unwrapped.num_cycles == 3 and env.unwrapped.world.time == t
+
+
+def test_regression_action_log_is_16_bytes_per_robot_step() -> None:
+    """The pickling replay log held one numpy array a step: 49-165 B per robot-step."""
+    import sys
+
+    env = acodwa_env.parallel_env(
+        layout="open_10x10", n_robots=4, max_cycles=10**6, tasks={"mode": "handling"}
+    )
+    env.reset(seed=0)
+    for _ in range(500):
+        env.step({a: np.array([0.3, 0.1]) for a in env.agents})
+    log = env.unwrapped._targets_log
+    assert len(log) * log.itemsize == 16 * 4 * 500
+    assert sys.getsizeof(log) < 17.5 * 4 * 500  # array's over-allocation only
+
+
+@pytest.mark.parametrize(
+    "args", [["--seeds", "5:2"], ["--seeds", "3:3"], ["--seeds", "0"], ["--seeds", "-1,2"],
+             ["--workers", "0"], ["--workers", "-2"], ["--episodes", "0"], ["--limit", "0"]],
+)  # fmt: skip
+def test_regression_evaluation_cli_refuses_empty_seeds_and_zero_workers(
+    args: list[str], capsys: pytest.CaptureFixture
+) -> None:
+    """--seeds 5:2 ran nothing and exited 0; --workers 0 was accepted."""
+    evaluate = pytest.importorskip("baselines.evaluate")
+    with pytest.raises(SystemExit) as info:
+        evaluate.main(["configs/experiments/quick.yaml", *args])
+    assert info.value.code == 2
+    assert args[0] in capsys.readouterr().err

@@ -114,6 +114,11 @@ def _expected_ok(value: Any) -> bool:
         arr = np.asarray(value)
         if arr.dtype.kind not in "biufO":
             return False
+        if arr.dtype.kind == "O" and not all(
+            isinstance(v, (bool, int, float, np.number)) and not isinstance(v, complex)
+            for v in arr.ravel()
+        ):
+            return False  # strings, bytes, None inside an object array
         arr = arr.astype(np.float64)
     except (TypeError, ValueError):
         return False

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numbers
+from array import array
 from collections.abc import Mapping
 from typing import Any
 
@@ -178,8 +180,17 @@ class WarehouseEnv(ParallelEnv):
         Returns:
             Observations and infos (``infos[agent]["context"]`` holds the EpisodeContext).
         """
+        if seed is not None and (
+            isinstance(seed, (bool, np.bool_))
+            or not isinstance(seed, (int, np.integer))
+            or seed < 0
+        ):
+            raise ConfigError(
+                f"reset(seed={seed!r}): a seed is an int >= 0 or None; got "
+                f"{type(seed).__name__} {seed!r}"
+            )
         if seed is not None or self._root is None:
-            self._root = np.random.SeedSequence(seed)
+            self._root = np.random.SeedSequence(int(seed) if seed is not None else None)
         return self._start_episode(self._root.spawn(1)[0])
 
     def _start_episode(
@@ -190,7 +201,8 @@ class WarehouseEnv(ParallelEnv):
         self._episode = np.random.SeedSequence(
             episode.entropy, spawn_key=episode.spawn_key, pool_size=episode.pool_size
         )
-        self._targets_log: list[NDArray[np.float64]] = []
+        # the validated (v, w) targets of every step, packed: 16 bytes per robot and step
+        self._targets_log = array("d")
         task_ss, obstacle_ss, noise_ss = episode.spawn(3)
         self._task_rng = np.random.default_rng(task_ss)
         self._noise_rng = np.random.default_rng(noise_ss)
@@ -275,6 +287,10 @@ class WarehouseEnv(ParallelEnv):
                 arr = np.asarray(raw)
                 if arr.dtype.kind not in "biufO":  # bool and Python objects cast below
                     raise TypeError(f"dtype {arr.dtype}")
+                if arr.dtype.kind == "O" and not all(
+                    isinstance(v, (numbers.Real, np.bool_)) for v in arr.ravel()
+                ):  # astype would parse strings ("0.5") and call __float__ on anything
+                    raise TypeError("elements that are not real numbers")
                 a = arr.astype(np.float64)
             except (TypeError, ValueError, OverflowError) as exc:
                 raise ActionError(
@@ -308,12 +324,16 @@ class WarehouseEnv(ParallelEnv):
 
         Returns:
             observations, rewards, terminations, truncations, infos of the agents that were
-            live before the step.
+            live before the step. Once every agent is done the episode is over: ``step`` then
+            returns five empty dicts and does not advance time (``num_cycles`` stays at most
+            ``max_cycles``); call ``reset()`` for the next episode.
         """
         if self.world is None:
             raise RuntimeError("call reset() before step()")
+        if not self.agents:
+            return {}, {}, {}, {}, {}
         targets = self._decode(actions)
-        self._targets_log.append(targets)
+        self._targets_log.frombytes(np.ascontiguousarray(targets, dtype=np.float64).tobytes())
         return self._advance(targets)
 
     def _advance(self, targets: NDArray[np.float64]) -> tuple[dict, dict, dict, dict, dict]:
@@ -555,7 +575,7 @@ class WarehouseEnv(ParallelEnv):
             "render_mode": self.render_mode,
             "root": self._root,
             "episode": getattr(self, "_episode", None) if self.world is not None else None,
-            "targets": list(getattr(self, "_targets_log", [])),
+            "targets": array("d", getattr(self, "_targets_log", array("d"))),
             "max_cycles": self.max_cycles,
             "overlays": self._overlays,
         }
@@ -566,9 +586,10 @@ class WarehouseEnv(ParallelEnv):
         self.max_cycles = state["max_cycles"]
         if state["episode"] is not None:
             self._start_episode(state["episode"])
-            for targets in state["targets"]:
-                self._targets_log.append(targets)
-                self._advance(targets)
+            log = np.frombuffer(state["targets"], dtype=np.float64)
+            for targets in log.reshape(-1, self.config.n_robots, 2):
+                self._targets_log.frombytes(targets.tobytes())
+                self._advance(targets.copy())
         self._overlays = state["overlays"]
         self.render_mode = state["render_mode"]
 
