@@ -107,12 +107,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.no_plots:
             updates |= {"plots": False, "video": None}
         exp = exp.model_validate(exp.model_dump() | updates) if updates else exp
+        envs = scenario_configs(exp, path)
         outcome = run_experiment(
             exp, path, output=args.output, workers=args.workers, backend=args.backend,
             address=args.address, resume=args.resume, overwrite=args.overwrite,
             repair=args.repair, limit=args.limit, progress=not args.no_progress,
+            after=lambda folder: plots.make_all(folder, exp, envs, exp.seed_list()),
         )  # fmt: skip
-        plots.make_all(outcome.folder, exp, scenario_configs(exp, path), exp.seed_list())
     except AcodwaError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

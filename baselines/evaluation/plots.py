@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from baselines.evaluation.experiment import ExperimentConfig
-from baselines.evaluation.report import SUMMARY_METRICS
+from baselines.evaluation.report import SUMMARY_METRICS, record_outputs
 from baselines.evaluation.runner import EpisodeTask, run_episode, safe_name
 
 BAR_METRICS = (
@@ -75,6 +75,7 @@ def bar_charts(folder: Path, summary: Mapping[str, Any]) -> list[Path]:
         fig.tight_layout()
         path = folder / "plots" / f"bar_{metric}.png"
         fig.savefig(path, dpi=110)
+        record_outputs(folder, path)
         plt.close(fig)
         out.append(path)
     return out
@@ -139,6 +140,7 @@ def trajectory_plot(folder: Path, scenario: str, policies: Sequence[str], seed: 
     fig.tight_layout()
     path = folder / "plots" / f"trajectories_{safe_name(scenario)}.png"
     fig.savefig(path, dpi=110)
+    record_outputs(folder, path)
     plt.close(fig)
     return path
 
@@ -179,6 +181,7 @@ def convergence_plot(
     fig.tight_layout()
     path = folder / "plots" / f"convergence_{safe_name(scenario)}.png"
     fig.savefig(path, dpi=110)
+    record_outputs(folder, path)
     plt.close(fig)
     return path
 
@@ -216,6 +219,7 @@ def write_video(
         imageio.mimsave(path, frames, duration=1.0 / spec.fps, loop=0)
     else:
         imageio.mimsave(path, frames, fps=spec.fps, macro_block_size=1)
+    record_outputs(folder, path)
     return path
 
 

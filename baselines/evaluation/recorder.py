@@ -173,12 +173,23 @@ class ResultsStore:
             ResultsCorruptError: on a wrong header, a truncated or extra tail, a checksum or
                 row-count mismatch, or a damaged index line (unless ``repair``).
         """
-        if not self.csv_path.exists():
-            raise self._fail("the CSV is missing but its index exists")
-        data = self.csv_path.read_bytes()
-        if not data.startswith(self._header):
-            raise self._fail("its header does not match this version's columns")
         lines = self.index_path.read_bytes().split(b"\n") if self.index_path.exists() else []
+        listed = sum(1 for raw in lines if raw.strip())
+        lost = (
+            f"its index lists {listed} episodes, which are lost: restore the file from a "
+            "backup, or pass --overwrite to start over (--repair cannot recreate them)"
+        )
+        if not self.csv_path.exists():
+            raise ResultsCorruptError(f"{self.csv_path} is missing; {lost}")
+        data = self.csv_path.read_bytes()
+        if not data.strip():
+            raise ResultsCorruptError(f"{self.csv_path} is empty ({len(data)} bytes); {lost}")
+        if not data.startswith(self._header):
+            raise ResultsCorruptError(
+                f"{self.csv_path} does not start with this version's header (written by another "
+                "version, or its first line was edited): restore it, or pass --overwrite to start "
+                "over (--repair keeps only rows it can verify, and it cannot verify any here)"
+            )
         entries: list[dict[str, Any]] = []
         pos = len(self._header)
         problem = None

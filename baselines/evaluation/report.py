@@ -8,20 +8,21 @@ Everything is recomputed from ``results.csv``, so the summary can always be rebu
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
 import platform
-import shutil
 import subprocess
 import time
 from collections import defaultdict
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from filelock import FileLock, Timeout
 from scipy import stats as sps
 
 from baselines.evaluation.experiment import EvaluationError
@@ -241,6 +242,7 @@ def write_summary(
     summary = summarize(read_csv_rows(folder / "results.csv"), baseline, scenarios, policies)
     (folder / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
     (folder / "summary.md").write_text(summary_markdown(summary, title) + "\n")
+    record_outputs(folder, folder / "summary.json", folder / "summary.md")
     return summary
 
 
@@ -313,16 +315,91 @@ def definition_conflicts(old: Mapping[str, Any], new: Mapping[str, Any]) -> list
 
 
 # ---------------------------------------------------------------------------- run folders
-OUTPUT_FILES = ("results.csv", "results.index.jsonl", "metadata.json", "summary.json", "summary.md")
+RESULT_FILES = ("results.csv", "results.index.jsonl", "metadata.json")
+SUMMARY_FILES = ("summary.json", "summary.md")
+OUTPUT_FILES = (*RESULT_FILES, *SUMMARY_FILES)
 OUTPUT_DIRS = ("trajectories", "plots", "video")
+MANIFEST = "outputs.manifest"
+"""Files this tool wrote in a run folder, one relative path a line (what --overwrite deletes)."""
+LOCK_FILE = ".acodwa-evaluate.lock"
+
+
+@contextlib.contextmanager
+def locked_run_folder(folder: Path) -> Iterator[None]:
+    """Holds an OS lock on the run folder (``filelock``) while a run writes to it.
+
+    Raises:
+        EvaluationError: when another run holds the lock, or the folder cannot be written.
+    """
+    lock = FileLock(folder / LOCK_FILE, timeout=0)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        lock.acquire()
+    except Timeout:
+        raise EvaluationError(
+            f"{folder} is in use by another run (it holds {folder / LOCK_FILE}); wait for it "
+            "to finish or choose another --output"
+        ) from None
+    except OSError as exc:
+        raise EvaluationError(
+            f"output folder {folder} cannot be written ({exc.strerror or exc}); choose another "
+            "--output or fix its permissions"
+        ) from None
+    try:
+        yield
+    finally:
+        lock.release()
+
+
+def recorded_outputs(folder: Path) -> set[str]:
+    """The relative paths in the folder's manifest."""
+    path = folder / MANIFEST
+    if not path.is_file():
+        return set()
+    return {line for line in path.read_text(encoding="utf-8").splitlines() if line}
+
+
+def record_outputs(folder: Path, *paths: Path) -> None:
+    """Adds files this tool wrote to the folder's manifest."""
+    known = recorded_outputs(folder)
+    new = [os.path.relpath(p, folder) for p in paths]
+    new = [r for r in dict.fromkeys(new) if r not in known]
+    if new:
+        with open(folder / MANIFEST, "a", encoding="utf-8") as f:
+            f.write("".join(r + "\n" for r in new))
+
+
+def _adopt_legacy_summaries(folder: Path) -> None:
+    # a run folder from before the manifest: its summaries were written by this tool
+    if not (folder / MANIFEST).exists() and (folder / "metadata.json").exists():
+        record_outputs(folder, *(folder / n for n in SUMMARY_FILES if (folder / n).exists()))
 
 
 def clear_outputs(folder: Path) -> None:
-    """Deletes the files and folders this tool writes in a run folder (nothing else)."""
-    for name in OUTPUT_FILES:
+    """Deletes the results and every file of the manifest (nothing a user put there)."""
+    _adopt_legacy_summaries(folder)
+    for name in RESULT_FILES:
         (folder / name).unlink(missing_ok=True)
+    for rel in recorded_outputs(folder):
+        path = folder / rel
+        if ".." not in Path(rel).parts and not Path(rel).is_absolute():
+            path.unlink(missing_ok=True)
     for name in OUTPUT_DIRS:
-        shutil.rmtree(folder / name, ignore_errors=True)
+        with contextlib.suppress(OSError):  # kept when a user's file is still in it
+            (folder / name).rmdir()
+    (folder / MANIFEST).unlink(missing_ok=True)
+
+
+def check_foreign_summaries(folder: Path) -> None:
+    """Refuses a run that would replace a summary this tool did not write."""
+    _adopt_legacy_summaries(folder)
+    known = recorded_outputs(folder)
+    for name in SUMMARY_FILES:
+        if (folder / name).exists() and name not in known:
+            raise EvaluationError(
+                f"{folder / name} was not written by this tool and a run would replace it; "
+                "move it away or choose another --output"
+            )
 
 
 def write_json_atomic(path: Path, obj: Any) -> None:
@@ -380,6 +457,7 @@ def open_run_folder(
     folder = store.folder
     if overwrite:
         clear_outputs(folder)
+    check_foreign_summaries(folder)
     meta_path = folder / "metadata.json"
     meta = _read_metadata(meta_path, repair=repair and resume)
     rebuilt = meta is None and meta_path.exists()
@@ -401,6 +479,7 @@ def open_run_folder(
         done = store.done_keys(store.verify(repair=repair))
     else:
         store.reset()
+        record_outputs(folder, store.csv_path, store.index_path)
         done = set()
     if meta is None:
         meta = new_metadata(snapshot, definitions)
@@ -409,4 +488,5 @@ def open_run_folder(
             meta["definitions"].setdefault(kind, {}).update(definitions[kind])
         meta["config"] = dict(snapshot)
     write_json_atomic(meta_path, meta)
+    record_outputs(folder, meta_path)
     return meta, done

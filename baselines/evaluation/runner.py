@@ -355,7 +355,9 @@ def save_arrays(folder: Path, res: EpisodeResult) -> None:
         return
     out = folder / "trajectories"
     out.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(out / (safe_name(*res.key) + ".npz"), **res.arrays)
+    path = out / (safe_name(*res.key) + ".npz")
+    np.savez_compressed(path, **res.arrays)
+    rep.record_outputs(folder, path)
 
 
 # ---------------------------------------------------------------------------- sweeps
@@ -383,6 +385,7 @@ def run_experiment(
     limit: int | None = None,
     progress: bool = True,
     report: bool = True,
+    after: Callable[[Path], None] | None = None,
 ) -> RunOutcome:
     """Runs an experiment into its run folder (see docs/evaluation.md).
 
@@ -405,10 +408,15 @@ def run_experiment(
         limit: run at most this many new episodes.
         progress: show a progress bar.
         report: write the summary afterwards (plots and video: ``plots.make_all``, which the
-            CLI calls after this).
+            CLI passes as ``after``).
+        after: called with the folder at the end, still under the folder's lock.
 
     Returns:
         The :class:`RunOutcome`.
+
+    Raises:
+        EvaluationError: for the folder problems above, an unwritable folder, or a folder
+            another run holds (an OS file lock, ``report.locked_run_folder``).
     """
     envs = scenario_configs(exp, experiment_file)
     registry.resolve(exp.env_entry_point)
@@ -425,40 +433,43 @@ def run_experiment(
         "experiment_file": str(experiment_file) if experiment_file else None,
         "env_configs": {n: c.model_dump(mode="json") for n, c in envs.items()},
     }
-    store = ResultsStore(folder, COLUMNS)
-    meta, done = rep.open_run_folder(
-        store, definitions, snapshot, resume=resume, overwrite=overwrite, repair=repair
-    )
-    meta_path = folder / "metadata.json"
-    tasks = [
-        EpisodeTask(sc, envs[sc].model_dump(mode="json"), p, seed, exp.env_entry_point,
-                    keep_poses=i < exp.trajectory_seeds)
-        for sc in exp.scenarios for p in exp.policies for i, seed in enumerate(seeds)
-        if (sc, p.name, seed) not in done
-    ]  # fmt: skip
-    skipped = len(exp.scenarios) * len(exp.policies) * len(seeds) - len(tasks)
-    started, t0 = time.strftime("%Y-%m-%dT%H:%M:%S%z"), time.perf_counter()
-    warm_up: dict[str, float] = {}
+    with rep.locked_run_folder(folder):
+        store = ResultsStore(folder, COLUMNS)
+        meta, done = rep.open_run_folder(
+            store, definitions, snapshot, resume=resume, overwrite=overwrite, repair=repair
+        )
+        meta_path = folder / "metadata.json"
+        tasks = [
+            EpisodeTask(sc, envs[sc].model_dump(mode="json"), p, seed, exp.env_entry_point,
+                        keep_poses=i < exp.trajectory_seeds)
+            for sc in exp.scenarios for p in exp.policies for i, seed in enumerate(seeds)
+            if (sc, p.name, seed) not in done
+        ]  # fmt: skip
+        skipped = len(exp.scenarios) * len(exp.policies) * len(seeds) - len(tasks)
+        started, t0 = time.strftime("%Y-%m-%dT%H:%M:%S%z"), time.perf_counter()
+        warm_up: dict[str, float] = {}
 
-    def on_result(res: EpisodeResult) -> None:
-        save_arrays(folder, res)
-        if res.warm_up_s:
-            warm_up[res.key[1]] = warm_up.get(res.key[1], 0.0) + res.warm_up_s
+        def on_result(res: EpisodeResult) -> None:
+            save_arrays(folder, res)
+            if res.warm_up_s:
+                warm_up[res.key[1]] = warm_up.get(res.key[1], 0.0) + res.warm_up_s
 
-    n = execute(
-        tasks, store, workers=workers or exp.workers, backend=backend, address=address,
-        limit=limit, on_result=on_result, progress=progress,
-    )  # fmt: skip
-    meta["runs"].append({
-        "started": started, "wall_s": time.perf_counter() - t0, "episodes_run": n,
-        "episodes_skipped": skipped, "workers": workers or exp.workers, "backend": backend,
-        "argv": sys.argv, "warm_up_s": warm_up,
-    })  # fmt: skip
-    rep.write_json_atomic(meta_path, meta)
-    outcome = RunOutcome(folder, n, skipped)
-    if report:
-        outcome.summary = rep.write_summary(
-            folder, exp.baseline, f"{exp.name}: summary", list(exp.scenarios),
-            [p.name for p in exp.policies],
+        n = execute(
+            tasks, store, workers=workers or exp.workers, backend=backend, address=address,
+            limit=limit, on_result=on_result, progress=progress,
         )  # fmt: skip
-    return outcome
+        meta["runs"].append({
+            "started": started, "wall_s": time.perf_counter() - t0, "episodes_run": n,
+            "episodes_skipped": skipped, "workers": workers or exp.workers, "backend": backend,
+            "argv": sys.argv, "warm_up_s": warm_up,
+        })  # fmt: skip
+        rep.write_json_atomic(meta_path, meta)
+        outcome = RunOutcome(folder, n, skipped)
+        if report:
+            outcome.summary = rep.write_summary(
+                folder, exp.baseline, f"{exp.name}: summary", list(exp.scenarios),
+                [p.name for p in exp.policies],
+            )  # fmt: skip
+        if after is not None:
+            after(folder)
+        return outcome
