@@ -9,6 +9,7 @@ half-size) and whether the robot ended up beyond the column or beyond the other 
 Run::
 
     .venv/bin/python scripts/substep_limit.py > substep_limit.json
+    .venv/bin/python scripts/substep_limit.py --masses    # why robot.mass >= 1 kg
 
 It prints one JSON report (a list of cases) and a summary line per ratio on stderr.
 """
@@ -91,11 +92,37 @@ def _run_case(kind: str, side: float, cell: float, substeps: int, ratio: float, 
     }  # fmt: skip
 
 
+def mass_probe(masses: tuple[float, ...] = (1e-300, 1e-12, 1e-3, 1.0, 100.0, 1e4)) -> list:
+    """Pose after 2 s of (v_max, w_max / 5) in free space for robots of each mass.
+
+    The mass is set on the body directly (the config refuses masses below 1 kg).
+    """
+    import pymunk
+
+    out = []
+    for m in masses:
+        env = acodwa_env.parallel_env(
+            layout="open_10x10", n_robots=1,
+            tasks={"starts": [[2.5, 5.5, 0.0]], "goals": [[8.5, 8.5]]},
+        )  # fmt: skip
+        env.reset(seed=0)
+        body = env.unwrapped.world.robots[0].body
+        body.mass, body.moment = m, pymunk.moment_for_box(m, (0.7, 0.5))
+        for _ in range(20):
+            env.step({"robot_0": np.array([1.0, 0.2])})
+        out.append({"mass": m, "pose": env.unwrapped.world.poses()[0].round(4).tolist()})
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--work", default="/tmp/substep_limit", help="folder for the test maps")
+    p.add_argument("--masses", action="store_true", help="only the robot-mass probe")
     args = p.parse_args(argv)
+    if args.masses:
+        print(json.dumps(mass_probe(), indent=1))
+        return 0
     acodwa_env.config.MAX_SUBSTEP_RATIO = math.inf  # measure beyond the validated limit
     tmp = Path(args.work)
     tmp.mkdir(parents=True, exist_ok=True)

@@ -92,7 +92,7 @@ def test_regression_default_physics_meets_the_5cm_bound() -> None:
 # ----------------------------------------------------------------------------- limits
 # deepest overlap allowed into a shelf or wall, as a fraction of the thinnest half-size. At the
 # validated limit (MAX_SUBSTEP_RATIO) scripts/substep_limit.py measured at most 0.41 head-on;
-# 300 examples of the sweep below, at most 0.60 (a 1 kg robot squeezed by a kinematic worker)
+# 300 examples of the sweep below, at most 0.6 (a light robot squeezed by a kinematic worker)
 SINK_TOLERANCE = 0.75
 EDGE_EXAMPLES = int(os.environ.get("RELIABILITY_EXAMPLES", "10"))
 
@@ -169,6 +169,7 @@ def test_settings_that_pass_validation_do_not_tunnel(over: dict, seed: int) -> N
         assert "raise physics.substeps to >= " in str(exc) or "lower physics.dt" in str(exc)
         return
     event("accepted")
+    event(f"deepest shelf overlap <= {math.ceil(depth * 10) / 10:.1f} half-sizes")
     assert depth <= SINK_TOLERANCE, f"sank {depth:.2f} half-sizes into a shelf with {over}"
 
 
