@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import os
 import pickle
+import re
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -27,7 +28,7 @@ from hypothesis.extra import numpy as hnp
 from pydantic import BaseModel
 
 import acodwa_env
-from acodwa_env.config import EnvConfig, load_config
+from acodwa_env.config import MAX_SUBSTEP_RATIO, EnvConfig, load_config
 from acodwa_env.errors import ActionError, ConfigError, LayoutError, TaskError
 from acodwa_env.layouts import load_layout
 from acodwa_env.layouts.loaders import parse_ascii
@@ -113,6 +114,11 @@ def _expected_ok(value: Any) -> bool:
         arr = np.asarray(value)
         if arr.dtype.kind not in "biufO":
             return False
+        if arr.dtype.kind == "O" and not all(
+            isinstance(v, (bool, int, float, np.number)) and not isinstance(v, complex)
+            for v in arr.ravel()
+        ):
+            return False  # strings, bytes, None inside an object array
         arr = arr.astype(np.float64)
     except (TypeError, ValueError):
         return False
@@ -274,6 +280,23 @@ def _expect_valid(value: Any, kind: type, meta: list[Any], key: str) -> bool | N
     return _in_bounds(value, meta)
 
 
+def _tunnels(key: str, value: Any) -> bool:
+    """Whether the defaults with ``key=value`` move a body too far in one physics substep.
+
+    The default config has no workers or carts: the fastest body is a robot, the thinnest a
+    robot side or a one-cell shelf (docs/reliability.md, "Settings near the limits").
+    """
+    data = EnvConfig().model_dump()
+    node = data
+    parts = key.split(".")
+    for p in parts[:-1]:
+        node = node[p]
+    node[parts[-1]] = value
+    rob, ph = data["robot"], data["physics"]
+    step = max(rob["v_max"], -rob["v_min"]) * ph["dt"] / ph["substeps"]
+    return step > MAX_SUBSTEP_RATIO * min(rob["length"], rob["width"], data["cell_size"]) / 2
+
+
 def _dotted(key: str, value: Any) -> dict[str, Any]:
     out: dict[str, Any] = {}
     node = out
@@ -308,10 +331,14 @@ def test_numeric_fields_at_and_beyond_bounds(fv: tuple[str, type, list[Any], Any
         event("ConfigError")
         assert key in str(exc), f"ConfigError for {key}={value!r} does not name the key: {exc}"
         expected = _expect_valid(value, kind, meta, key)
+        if expected and _tunnels(key, value):
+            assert "raise physics.substeps" in str(exc) or "lower physics.dt" in str(exc)
+            return
         assert expected is not True, f"valid {key}={value!r} refused: {exc}"
         return
     event("valid config")
     assert _expect_valid(value, kind, meta, key) is not False, f"{key}={value!r} should fail"
+    assert not _tunnels(key, value), f"{key}={value!r} moves a body too far per substep"
     got = cfg
     for p in key.split("."):
         got = getattr(got, p)
@@ -378,7 +405,15 @@ def test_every_bound_builds_a_working_env(key: str, kind: type, meta: list[Any])
     for value in values:
         over = _dotted(key, value)
         base = {"layout": SMALL, "n_robots": 2, "obstacles": {"n_workers": 1, "n_carts": 1}}
-        merged = load_config(base, {key: value}) if "." in key else load_config(base | over)
+        try:
+            merged = load_config(base, {key: value}) if "." in key else load_config(base | over)
+        except ConfigError as exc:  # too fast or too thin for 8 substeps: take the named fix
+            need = re.search(r"raise physics\.substeps to >= (\d+)", str(exc))
+            if need is None or key == "physics.substeps":
+                assert "lower physics.dt" in str(exc) or key == "physics.substeps", str(exc)
+                continue
+            base["physics"] = {"substeps": int(need.group(1))}
+            merged = load_config(base, {key: value}) if "." in key else load_config(base | over)
         try:
             env = acodwa_env.parallel_env(merged)
             obs, _ = env.reset(seed=0)
@@ -419,7 +454,8 @@ _CELLS = ".#@TOGPS"
 
 
 def _try_env(spec: str) -> None:
-    """Builds and resets a 1-robot env on a loaded layout: ok, or TaskError/LayoutError."""
+    """Builds and resets a 1-robot env on a loaded layout: ok, TaskError/LayoutError, or the
+    ConfigError asking for more substeps."""
     try:
         env = acodwa_env.parallel_env(layout=spec, n_robots=1, tasks={"min_distance": 0.0})
         obs, _ = env.reset(seed=0)
@@ -428,6 +464,9 @@ def _try_env(spec: str) -> None:
         event("env stepped")
     except (TaskError, LayoutError) as exc:
         event(f"env {type(exc).__name__}")
+    except ConfigError as exc:  # shelves too thin for the default substeps (a fine Nav2 map)
+        assert "raise physics.substeps" in str(exc) or "lower physics.dt" in str(exc), str(exc)
+        event("env ConfigError (substeps)")
 
 
 _RECT_ROWS = st.tuples(st.integers(1, 9), st.integers(1, 7)).flatmap(
