@@ -29,6 +29,7 @@ from acodwa_env.grid import Cell, OccupancyGrid
 from acodwa_env.kinematics import DriveLimits, encode_action
 from acodwa_env.policy import EpisodeContext
 from baselines.fleet.prioritized import FleetTask, PrioritizedPlanner, Priority
+from baselines.local_controllers.critics import rectangle_point_distance
 
 
 class FleetServer:
@@ -81,12 +82,12 @@ class FleetServer:
         cell = self.plans[robot][index]
         for m in board.values():
             other = int(m["robot"])
-            if other == robot or m.get("version") != self.version:
+            if other == robot:
                 continue
             if any(tuple(c) == cell for c in m["cells"]):
-                return False
+                return False  # covered or claimed now, whatever plan it follows
             plan = self.plans.get(other)
-            if plan is None:
+            if plan is None or m.get("version") != self.version:
                 continue
             done = int(m["progress"])
             # every earlier visit of the other robot to this cell must be over
@@ -170,12 +171,22 @@ class FleetPolicy:
         self.longest_wait = 0
         self._wait_run = 0
         self._covered: list[Cell] = []
-        front = np.abs(wrap_angle(context.ray_angles)) <= math.radians(40)
-        self._front = np.asarray(front, dtype=bool)
-        self._front_clear = 0.5 * context.robot.length + self.stop_distance
+        self.claim: Cell | None = None
+        self.claim_index = 0
+        angles = np.asarray(context.ray_angles, dtype=np.float64)
+        self._cos, self._sin = np.cos(angles), np.sin(angles)
+        self._reach = 0.5 * context.robot.length + self.stop_distance
+        self._half_width = 0.5 * context.robot.width + 0.05
+        self._half_length, self._half_w = 0.5 * context.robot.length, 0.5 * context.robot.width
+        self._pose = np.array(context.start, dtype=np.float64)
 
     def act(self, observation: Mapping[str, NDArray[np.float32]]) -> NDArray[np.float32]:
-        """Publishes, lets the server replan, and drives towards the next allowed plan cell."""
+        """Publishes, lets the server replan, and drives towards the next allowed plan cell.
+
+        Entering a cell is a claim: once allowed, the robot publishes the cell as its own and
+        completes the move (the lidar stop for workers aside), so that a replan or a robot
+        acting later never finds it stopped half in a cell it was not given.
+        """
         pose = np.asarray(observation["pose"], dtype=np.float64)
         c, s = math.cos(pose[2]), math.sin(pose[2])
         g = np.asarray(observation["goal"], dtype=np.float64)
@@ -183,42 +194,65 @@ class FleetPolicy:
         goal_cell = self.grid.world_to_cell(float(goal[0]), float(goal[1]))
         if goal_cell != self.goal_cell:
             self.goal_cell, self.task_start = goal_cell, self.step
-        cell = self.grid.world_to_cell(float(pose[0]), float(pose[1]))
-        self._covered = self._footprint_cells(pose, cell)
-        self._publish(cell)
+        centre = self.grid.world_to_cell(float(pose[0]), float(pose[1]))
+        self._pose = pose
+        self._covered = self._footprint_cells(pose, centre)
+        self._publish()
         self.server.update(self.channel, self.step)
         self.step += 1
         if self.server.version != self.version:
+            # the new plan starts from the published cell: the claim, if one is open
             self.version, self.progress = self.server.version, 0
+            if self.claim is not None:
+                self.claim_index = 0
         plan = self.server.plans.get(self.robot)
         if not plan:
-            self._publish(cell)
+            self._publish()
             return self._command(0.0, 0.0)
+        if self.claim is not None:  # finish the claimed move first
+            target = np.array(self.grid.cell_to_world(self.claim))
+            if np.hypot(*(target - pose[:2])) >= self._radius(plan, self.claim_index):
+                self._publish()
+                return self._drive(pose, target, observation, final=not self._straight(plan))
+            self.progress, self.claim = self.claim_index, None
         while True:  # pass every plan cell already reached
             nxt = self._next_after(plan, self.progress)
             if nxt is None:  # the end of the plan: settle on the goal itself
-                self._publish(cell)
+                self._publish()
                 return self._drive(pose, goal, observation, final=True)
             target = np.array(self.grid.cell_to_world(plan[nxt]))
-            after = self._next_after(plan, nxt)
-            straight = after is not None and _direction(plan[self.progress], plan[nxt]) == (
-                _direction(plan[nxt], plan[after])
-            )
-            # pass straight through; stop on the centre where the path turns, since turning in
-            # place off the centre sweeps the footprint's corners towards the shelves
-            radius = self.arrive_radius if straight else self.turn_radius
-            if np.hypot(*(target - pose[:2])) >= radius:
+            if np.hypot(*(target - pose[:2])) >= self._radius(plan, nxt):
                 break
             self.progress = nxt
-        self._publish(cell)
         if not self.server.may_enter(self.robot, nxt, self.channel.read()):
             self.waiting_steps += 1
             self._wait_run += 1
             self.longest_wait = max(self.longest_wait, self._wait_run)
-            return self._command(0.0, 0.0)
+            self._publish()
+            return self._settle(pose, plan[self.progress], observation)
         self._wait_run = 0
-        last = after is None and plan[nxt] == goal_cell
-        return self._drive(pose, goal if last else target, observation, final=not straight)
+        self.claim, self.claim_index = plan[nxt], nxt
+        self._publish()
+        last = self._next_after(plan, nxt) is None and plan[nxt] == goal_cell
+        final = last or not self._straight(plan)
+        return self._drive(pose, goal if last else target, observation, final=final)
+
+    def _straight(self, plan: list[Cell]) -> bool:
+        """Whether the path runs straight on through the claimed cell."""
+        return self._radius(plan, self.claim_index) == self.arrive_radius
+
+    def _radius(self, plan: list[Cell], index: int) -> float:
+        """Arrival radius at plan cell ``index``: wide on a straight run, tight where it turns.
+
+        The robot passes straight through a cell, and stops on the centre where the path turns:
+        turning in place off the centre sweeps the footprint's corners towards the shelves.
+        """
+        before = max((k for k in range(index) if plan[k] != plan[index]), default=None)
+        after = self._next_after(plan, index)
+        if before is None or after is None:
+            return self.turn_radius
+        same = _direction(plan[before], plan[index]) == _direction(plan[index], plan[after])
+        return self.arrive_radius if same else self.turn_radius
 
     def stats(self) -> dict[str, Any]:
         """Dependency waits (total and longest, in steps) and the number of fleet replans."""
@@ -239,17 +273,24 @@ class FleetPolicy:
         return {"polylines": polylines, "markers": markers}
 
     # ------------------------------------------------------------------ internals
-    def _publish(self, cell: Cell) -> None:
+    def _publish(self) -> None:
+        """Publishes the robot's cell (its claim while it moves into one) and covered cells."""
+        centre = self._covered[0] if self._covered else None
+        cell = self.claim if self.claim is not None else centre
+        cells = list(self._covered)
+        if self.claim is not None and self.claim not in cells:
+            cells.append(self.claim)
         self.channel.publish(
             self.context.agent,
             robot=self.robot,
             cell=cell,
-            cells=self._covered,
+            cells=cells,
             goal=self.goal_cell,
             task_start=self.task_start,
             progress=self.progress,
             version=self.version,
             step=self.step,
+            pose=tuple(float(v) for v in self._pose),
         )
 
     @staticmethod
@@ -259,6 +300,21 @@ class FleetPolicy:
             if plan[k] != plan[index]:
                 return k
         return None
+
+    def _settle(
+        self, pose: NDArray[np.float64], cell: Cell, observation: Mapping[str, NDArray[np.float32]]
+    ) -> NDArray[np.float32]:
+        """Waits on the centre of the robot's own cell.
+
+        A robot that passed a cell on a straight run would otherwise stop short of it, its tail
+        in the cell behind that another robot may now enter. It creeps forward to the centre,
+        and stops if the centre is behind it.
+        """
+        here = np.array(self.grid.cell_to_world(cell))
+        ahead = (here - pose[:2]) @ np.array([math.cos(pose[2]), math.sin(pose[2])])
+        if ahead > 0.03:
+            return self._drive(pose, here, observation, final=True)
+        return self._command(0.0, 0.0)
 
     def _footprint_cells(self, pose: NDArray[np.float64], cell: Cell) -> list[Cell]:
         """The cells under the footprint's corners (the centre's cell first)."""
@@ -271,6 +327,39 @@ class FleetPolicy:
             if k not in out and self.grid.is_free(k):
                 out.append(k)
         return out
+
+    def _moving_obstacle_ahead(self, pose: NDArray[np.float64], lidar: NDArray[np.float64]) -> bool:
+        """Whether a lidar hit that is not on the floor plan lies in the lane just ahead.
+
+        Shelves in the lane are expected (a plan cell next to a shelf): a hit counts only if the
+        point 2 cm beyond it is free on the floor plan, so it is a worker, a cart or a robot.
+        """
+        x, y = lidar * self._cos, lidar * self._sin
+        lane = np.flatnonzero((x > 0) & (x < self._reach) & (np.abs(y) < self._half_width))
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        for i in lane:
+            r = lidar[i] + 0.02
+            px = pose[0] + r * (c * self._cos[i] - s * self._sin[i])
+            py = pose[1] + r * (s * self._cos[i] + c * self._sin[i])
+            if self.grid.is_free(self.grid.world_to_cell(float(px), float(py))):
+                return True
+        return False
+
+    def _free_to_turn(self, pose: NDArray[np.float64]) -> bool:
+        """Whether no other robot's published footprint reaches into a turn in place's circle.
+
+        A robot that stands off its cell's centre can reach into it; it moves on first.
+        """
+        sweep = math.hypot(0.5 * self.context.robot.length, 0.5 * self.context.robot.width)
+        here = pose[:2][None]
+        for agent, m in self.channel.read().items():
+            if agent == self.context.agent or "pose" not in m:
+                continue
+            x, y, th = (np.array([v]) for v in m["pose"])
+            d = rectangle_point_distance(x, y, th, here, self._half_length, self._half_w)
+            if float(d[0]) < sweep + 0.03:
+                return False
+        return True
 
     def _drive(
         self,
@@ -287,11 +376,13 @@ class FleetPolicy:
         alpha = float(wrap_angle(math.atan2(d[1], d[0]) - pose[2]))
         w = float(np.clip(2.5 * alpha, -self.limits.w_max, self.limits.w_max))
         if abs(alpha) > 0.5:
+            if not self._free_to_turn(pose):
+                return self._command(0.0, 0.0)
             return self._command(0.0, w)
         v = min(self.v_max, 1.2 * dist if final else self.v_max) * math.cos(alpha)
         lidar = np.asarray(observation["lidar"], dtype=np.float64)
-        if np.any(lidar[self._front] < self._front_clear):
-            v = 0.0  # something (a worker) is close ahead
+        if self._moving_obstacle_ahead(pose, lidar):
+            v = 0.0  # something (a worker) stands in the lane just ahead
         return self._command(v, w)
 
     def _command(self, v: float, w: float) -> NDArray[np.float32]:
