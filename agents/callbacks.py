@@ -25,6 +25,7 @@ from tqdm import tqdm
 from acodwa_env import metrics as _metrics
 from acodwa_env.env import WarehouseEnv
 from acodwa_env.errors import CheckpointError
+from acodwa_env.geometry import path_length
 from acodwa_env.policy import Policy, agent_seed
 
 EVAL_FIELDS = (
@@ -34,7 +35,7 @@ EVAL_FIELDS = (
 
 
 def _path_length(poses: np.ndarray) -> float:
-    return float(_metrics.path_length(poses))
+    return path_length(poses)
 
 
 def _turns(poses: np.ndarray) -> float:

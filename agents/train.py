@@ -153,7 +153,7 @@ def new_model(cfg: TrainConfig, venv: Any, meta: dict[str, Any]) -> Any:
     kw["activation_fn"] = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[kw["activation_fn"]]
     kw["net_arch"] = {"pi": list(kw["net_arch"]), "vf": list(kw["net_arch"])}
     model = PPO("MlpPolicy", venv, policy_kwargs=kw, seed=cfg.seed, device=cfg.device, **p)
-    model.acodwa = meta  # saved with the zip (SB3 saves public attributes)
+    model.acodwa = meta  # type: ignore[attr-defined]  # saved with the zip (public attribute)
     return model
 
 

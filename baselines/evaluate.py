@@ -10,6 +10,8 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
 from acodwa_env.errors import AcodwaError
 from baselines.evaluation import plots
@@ -92,6 +94,11 @@ def build_parser() -> argparse.ArgumentParser:
     return p  # fmt: skip
 
 
+def _plots(folder: Path, exp: Any, envs: Any) -> None:
+    """Plots and video of a finished run (under the folder's lock)."""
+    plots.make_all(folder, exp, envs)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``acodwa-evaluate``; returns the exit status."""
     args = build_parser().parse_args(argv)
@@ -117,7 +124,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             exp, path, output=args.output, workers=args.workers, backend=args.backend,
             address=args.address, resume=args.resume, overwrite=args.overwrite,
             repair=args.repair, allow_code_change=args.allow_code_change, limit=args.limit,
-            progress=not args.no_progress, after=lambda folder: plots.make_all(folder, exp, envs),
+            progress=not args.no_progress, after=lambda folder: _plots(folder, exp, envs),
         )  # fmt: skip
     except AcodwaError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -361,3 +361,16 @@ def test_resume_with_allowed_ppo_changes_trains_with_them(tiny_run, tmp_path):
     train(load_train_config(changed), resume=True, allow_ppo=True)
     assert PPO.load(str(run / "final_model.zip"), device="cpu").learning_rate == 1e-4
     assert "learning_rate: 0.0001" in (run / "config.yaml").read_text()
+
+
+def test_training_evaluation_measures_arrivals_with_the_metric_functions():
+    """The periodic evaluation of training runs: path length and turns of arrived robots."""
+    from agents.callbacks import evaluate_episodes
+    from baselines.registry import make_policy
+
+    cfg = {"layout": "open_10x10", "n_robots": 1, "max_cycles": 150,
+           "tasks": {"starts": [(2.5, 5.5, 0.0)], "goals": [(7.5, 5.5)]}}  # fmt: skip
+    out = evaluate_episodes(lambda: make_policy("astar_dwa"), cfg, [0])
+    assert out["success_rate"] == 1.0
+    assert 4.5 < out["path_length"] < 6.5  # 5 m apart, goal tolerance 0.3 m
+    assert out["turns"] >= 0

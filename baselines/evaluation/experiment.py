@@ -130,8 +130,9 @@ class ExperimentConfig(FrozenConfig):
     def seed_list(self, scenario: str | None = None) -> list[int]:
         """The seeds to run, after ``episodes``: ``scenario``'s own if it sets any."""
         seeds_spec = self.seeds
-        if scenario is not None and self.scenarios[scenario].seeds is not None:
-            seeds_spec = self.scenarios[scenario].seeds
+        own = self.scenarios[scenario].seeds if scenario is not None else None
+        if own is not None:
+            seeds_spec = own
         where = f"scenarios.{scenario}.seeds" if seeds_spec is not self.seeds else "seeds"
         if isinstance(seeds_spec, SeedRange):
             n = self.episodes or seeds_spec.count

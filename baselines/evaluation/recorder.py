@@ -380,7 +380,7 @@ def robot_row(
     poses = np.stack(track.poses)
     arrival = m.first_arrival_index(track.reached)
     success = arrival is not None
-    t_arrive = track.times[arrival + 1] if success else None
+    t_arrive = track.times[arrival + 1] if arrival is not None else None
     events = {t: m.count_events(track.collisions[t]) for t in COLLISION_TYPES}
     total_events = sum(events.values())
     contact = {t: m.contact_time(track.in_contact[t], dt) for t in COLLISION_TYPES}
@@ -388,7 +388,7 @@ def robot_row(
     for t in COLLISION_TYPES:
         any_contact |= np.asarray(track.in_contact[t], dtype=bool)
     duration = float(track.times[-1]) if len(track.times) > 1 else 0.0
-    upto = poses[: arrival + 2] if success else poses
+    upto = poses[: arrival + 2] if arrival is not None else poses
     l_exec = path_length(upto)
     l_star = m.optimal_length(grid, start, goal, inflation=inflation)
     turns = m.trajectory_turns(upto)
@@ -399,7 +399,7 @@ def robot_row(
     if len(goals) != len(poses):
         goals = np.asarray(goal[:2], dtype=np.float64)
     active = ~np.asarray([False, *track.reached], dtype=bool)
-    if success and track.terminated:  # a robot that finished in single mode is parked
+    if arrival is not None and track.terminated:  # a robot that finished in single mode is parked
         active[arrival + 1 :] = False
     row: dict[str, Any] = {
         "status": "ok",
@@ -429,7 +429,9 @@ def robot_row(
         "events_per_100m": m.events_per_100m(total_events, l_total),
         "events_per_robot_hour": m.events_per_robot_hour(total_events, duration),
         "spl": m.spl(success, l_star, l_exec),
-        "barn_score": m.barn_score(success, t_arrive if success else math.inf, l_star, v_max),
+        "barn_score": m.barn_score(
+            success, t_arrive if t_arrive is not None else math.inf, l_star, v_max
+        ),
         "deadlock_time": m.deadlock_time(m.goal_distances(poses, goals), active, dt),
         "turns": turns.turns,
         "in_place_rotations": turns.in_place_rotations,

@@ -141,7 +141,7 @@ def episode_means(rows: Iterable[Mapping[str, str]]) -> dict[tuple[str, str], di
     The normalised rates (:data:`SUMMARY_RATIOS`) are ratios of sums over the episode's robots
     (Σ events / Σ tasks, ...), NaN when the exposure sums to zero.
     """
-    acc: dict[tuple[str, str], dict[str, dict[int, list[float]]]] = defaultdict(
+    acc: dict[tuple[str, str], dict[str, dict[int, list[Any]]]] = defaultdict(
         lambda: defaultdict(lambda: defaultdict(list))
     )
     for r in rows:
@@ -162,11 +162,13 @@ def episode_means(rows: Iterable[Mapping[str, str]]) -> dict[tuple[str, str], di
     for g, metrics in acc.items():
         out[g] = {}
         for name, per_seed in metrics.items():
-            means = {}
+            means: dict[int, float] = {}
             for seed, vals in per_seed.items():
                 if name in ratios:
-                    num, den = (sum(x) for x in zip(*vals, strict=True)) if vals else (0, 0)
-                    means[seed] = num * ratios[name] / den if den > 0 else math.nan
+                    total, exposure = (
+                        (float(sum(x)) for x in zip(*vals, strict=True)) if vals else (0.0, 0.0)
+                    )
+                    means[seed] = total * ratios[name] / exposure if exposure > 0 else math.nan
                     continue
                 finite = [x for x in vals if math.isfinite(x)]
                 means[seed] = float(np.mean(finite)) if finite else math.nan
@@ -235,12 +237,12 @@ def summarize(
 
 
 def _cell(d: Mapping[str, float], key: str = "mean") -> str:
-    est = st.Estimate(d[key], d[f"{key}_low"], d[f"{key}_high"], d["n"])
+    est = st.Estimate(d[key], d[f"{key}_low"], d[f"{key}_high"], int(d["n"]))
     return est.text()
 
 
 def _paired_cell(d: Mapping[str, float]) -> str:
-    text = st.Estimate(d["mean"], d["low"], d["high"], d["n"]).text(signed=True)
+    text = st.Estimate(d["mean"], d["low"], d["high"], int(d["n"])).text(signed=True)
     significant = math.isfinite(d["p_holm"]) and d["p_holm"] <= st.ALPHA
     return f"**{text}**" if significant else text
 
@@ -402,8 +404,8 @@ def code_changes(meta: Mapping[str, Any], current: Mapping[str, Any]) -> list[st
     Every run of the folder is checked (``metadata.code`` and each ``runs[i].code``); a folder
     made before digests were recorded reports ``"unknown (no source digest)"``.
     """
-    recorded = [meta.get("code")] + [r.get("code") for r in meta.get("runs", [])]
-    recorded = [c for c in recorded if c is not None]
+    found = [meta.get("code")] + [r.get("code") for r in meta.get("runs", [])]
+    recorded: list[Mapping[str, Any]] = [c for c in found if c is not None]
     if not recorded:
         return ["unknown (no source digest)"]
     changed = {

@@ -357,7 +357,7 @@ def save_arrays(folder: Path, res: EpisodeResult) -> None:
     out = folder / "trajectories"
     out.mkdir(parents=True, exist_ok=True)
     path = out / (safe_name(*res.key) + ".npz")
-    np.savez_compressed(path, **res.arrays)
+    np.savez_compressed(path, **res.arrays)  # type: ignore[arg-type]
     rep.record_outputs(folder, path)
 
 
