@@ -28,33 +28,8 @@ from numpy.typing import NDArray
 
 from acodwa_env.errors import LayoutError
 from acodwa_env.grid import Cell, OccupancyGrid
-
-BLOCKED_CHARS = frozenset("#@TO")
-FREE_CHARS = frozenset(".GPS")
-STATION_CHAR = "S"
-
-
-@dataclass(frozen=True, eq=False)
-class Layout:
-    """A warehouse floor plan.
-
-    Attributes:
-        name: layout name (packaged name or file stem).
-        grid: the static occupancy grid.
-        stations: drop-off station cells, (n, 2) int array of (ix, iy); may be empty.
-    """
-
-    name: str
-    grid: OccupancyGrid
-    stations: NDArray[np.int64]
-
-    def pickup_cells(self) -> NDArray[np.int64]:
-        """Free cells that face a shelf (4-adjacent to an occupied cell): pick-up points."""
-        occ = self.grid.occupied
-        pad = np.pad(occ, 1, constant_values=False)
-        near = pad[:-2, 1:-1] | pad[2:, 1:-1] | pad[1:-1, :-2] | pad[1:-1, 2:]
-        iy, ix = np.nonzero(near & ~occ)
-        return np.stack([ix, iy], axis=1)
+from acodwa_env.layouts.generator import generate_layout
+from acodwa_env.layouts.layout import BLOCKED_CHARS, FREE_CHARS, STATION_CHAR, Layout
 
 
 @dataclass(frozen=True)
@@ -376,13 +351,19 @@ def read_nav2_map(path: str | Path) -> Layout:
     return Layout(path.stem, grid, np.zeros((0, 2), dtype=np.int64))
 
 
+GENERATED_PREFIX = "generated:"
+
+
 def load_layout(spec: str, *, resolution: float = 1.0) -> Layout:
-    """Loads a layout by packaged name or file path.
+    """Loads a layout by packaged name, generator seed or file path.
 
     Args:
-        spec: a packaged name (see :func:`packaged_layouts`), or a path to an ASCII ``.txt``, a
-            MovingAI ``.map`` or a Nav2 ``.yaml`` map.
-        resolution: cell size in metres for ASCII and MovingAI maps.
+        spec: a packaged name (see :func:`packaged_layouts`), ``"generated:<seed>"`` (the
+            :func:`~acodwa_env.layouts.generator.generate_layout` map of that seed, default
+            parameters, its own 0.5 m cells), or a path to an ASCII ``.txt``, a MovingAI ``.map``
+            or a Nav2 ``.yaml`` map.
+        resolution: cell size in metres for ASCII and MovingAI maps (generated and Nav2 maps
+            carry their own).
 
     Returns:
         The layout.
@@ -392,6 +373,14 @@ def load_layout(spec: str, *, resolution: float = 1.0) -> Layout:
     """
     if not (resolution > 0 and math.isfinite(resolution)):
         raise LayoutError(f"resolution must be positive, got {resolution!r}")
+    if spec.startswith(GENERATED_PREFIX):
+        seed = spec[len(GENERATED_PREFIX) :]
+        if not seed.isdigit():
+            raise LayoutError(
+                f"layout {spec!r}: the seed after {GENERATED_PREFIX!r} must be a non-negative "
+                "integer, e.g. 'generated:17'"
+            )
+        return generate_layout(int(seed))
     names = packaged_layouts()
     if spec in names:
         ascii_file = resources.files("acodwa_env.layouts").joinpath(f"{spec}.txt")

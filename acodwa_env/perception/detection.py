@@ -20,7 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from acodwa_env.errors import ConfigError
 from acodwa_env.geometry import wrap_angle
-from acodwa_env.layouts.loaders import Layout
+from acodwa_env.layouts.layout import Layout
 from acodwa_env.perception.config import CameraConfig, LightingConfig, PipelineConfig, make_config
 from acodwa_env.perception.scene import CLASS_SIZES, CLASSES
 

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from acodwa_env.layouts.loaders import Layout
+from acodwa_env.layouts.layout import Layout
 from acodwa_env.perception import kernels as kn
 from acodwa_env.perception import scene as sc
 from acodwa_env.perception.camera import PinholeCamera

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from acodwa_env.errors import ConfigError
-from acodwa_env.layouts.loaders import Layout
+from acodwa_env.layouts.layout import Layout
 
 CLASSES: tuple[str, ...] = ("robot", "worker", "cart")
 CLASS_SIZES: dict[str, tuple[float, float, float]] = {
