@@ -7,9 +7,10 @@ The composition is principle 4 of docs/architecture.md.
 (``context.layout``), its own pose (``obs["pose"]``), its goal (``obs["goal"]``, robot frame) and
 its lidar (``obs["lidar"]``):
 
-- ``reset`` plans on ``context.layout.grid`` inflated by half the robot width (a no-op on 1 m
-  cells, where aisle cell centres are 0.5 m from shelves) from the start cell to the goal cell
-  with a ``np.random.Generator`` seeded by ``seed``;
+- ``reset`` plans on ``context.layout.grid`` inflated by half the robot width plus
+  ``inflation_margin`` (a no-op on 1 m cells, where aisle cell centres are 0.5 m from shelves; on
+  0.5 m cells it blocks the cells beside shelves, whose centres are 0.25 m from them) from the
+  start cell to the goal cell with a ``np.random.Generator`` seeded by ``seed``;
 - ``act`` recovers the world goal from the pose and the robot-frame goal and replans when it moves
   (handling mode), picks the look-ahead target 1.5 m along the path (the final goal when the path
   is shorter), runs the local controller, and replans with the cells of dynamic lidar points marked
@@ -150,6 +151,8 @@ class NavigationPolicy:
         replan_block_time: blocked time that triggers a global replan, s.
         goal_change_tolerance: goal displacement that counts as a new goal, m.
         inflate: inflate the grid by half the robot width before planning.
+        inflation_margin: added to that inflation, m: a path cell must leave this much room
+            beside the robot (0.05 m, the controllers' footprint inflation).
         block_radius: dynamic lidar points closer than this are marked blocked on replanning, m.
         on_unreachable: ``"raise"`` (PlanningError at reset) or ``"straight"``.
         local_path_length: path length handed to the local controller (critics), m.
@@ -188,6 +191,7 @@ class NavigationPolicy:
         replan_block_time: float = 3.0,
         goal_change_tolerance: float = 0.5,
         inflate: bool = True,
+        inflation_margin: float = 0.05,
         block_radius: float = 3.0,
         on_unreachable: str = "raise",
         local_path_length: float = 8.0,
@@ -217,6 +221,9 @@ class NavigationPolicy:
         self.replan_block_time = replan_block_time
         self.goal_change_tolerance = goal_change_tolerance
         self.inflate = inflate
+        if not inflation_margin >= 0:
+            raise ConfigError(f"inflation_margin must be >= 0 m, got {inflation_margin!r}")
+        self.inflation_margin = inflation_margin
         self.block_radius = block_radius
         self.local_path_length = local_path_length
         self.corner_speed, self.corner_margin = corner_speed, corner_margin
@@ -257,7 +264,8 @@ class NavigationPolicy:
         self.context = context
         self._rng = np.random.default_rng(seed)
         grid = context.layout.grid
-        self.grid = grid.inflated(0.5 * context.robot.width) if self.inflate else grid
+        radius = 0.5 * context.robot.width + self.inflation_margin
+        self.grid = grid.inflated(radius) if self.inflate else grid
         self.field = static_distance_field(grid)
         if self.global_gap_heuristic:  # static map only: the same for every episode on it
             self.global_planner.heuristic_weight = gap_heuristic_weight(  # type: ignore[union-attr]
@@ -419,12 +427,14 @@ class NavigationPolicy:
         if self.path is not None and self.regulated:  # slow down while the target is off-axis
             alpha = math.atan2(target[1] - pose[1], target[0] - pose[0]) - pose[2]
             cap = min(cap, max(ctx.robot.limits.v_max * math.cos(alpha), 0.0))
+        # the DWA gets the goal on the final approach only; the tracker's stop check always
+        wants_goal = final or getattr(self.local, "wants_goal", False)
         self.decision = self.local.compute(
             pose,
             vel,
             target,
             scan,
-            goal=self.goal if final else None,
+            goal=self.goal if wants_goal else None,
             path=local_path,
             speed_cap=cap,
         )

@@ -60,6 +60,9 @@ class NavigationSpec(FrozenConfig):
     replan_block_time: float = Field(3.0, gt=0, description="blocked time before replanning, s")
     goal_change_tolerance: float = Field(0.5, gt=0, description="goal move that replans, m")
     inflate: bool = Field(True, description="inflate the grid by half the robot width")
+    inflation_margin: float = Field(
+        0.05, ge=0, le=1, description="added to that inflation, m (no-op on 1 m cells)"
+    )
     block_radius: float = Field(3.0, gt=0, description="dynamic points marked on replan, m")
     on_unreachable: Literal["raise", "straight"] = Field("raise", description="fallback")
     local_path_length: float = Field(8.0, gt=0, description="path handed to the critics, m")

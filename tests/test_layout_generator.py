@@ -8,7 +8,9 @@ import pytest
 
 import acodwa_env
 from acodwa_env.config import RobotConfig
+from acodwa_env.env.tasks import roomy_cells
 from acodwa_env.errors import ConfigError, LayoutError
+from acodwa_env.grid import OccupancyGrid
 from acodwa_env.layouts import generate_layout, load_layout, save_layout
 from acodwa_env.layouts.cli import main
 from acodwa_env.layouts.generator import (
@@ -175,3 +177,22 @@ def test_env_runs_random_and_handling_tasks_on_a_generated_layout():
         assert goal in stations and goal != here
         pick = layout.grid.world_to_cell(*sampler.next_handling_goal(2 * k, here, here))
         assert pick not in stations and layout.grid.is_free(pick)
+
+
+def test_random_starts_keep_clear_of_shelf_corners_on_fine_cells():
+    # 0.5 m cells, one shelf cell: the centre diagonal to it is 0.35 m from its corner, less
+    # than the robot's 0.43 m bounding radius (the centre-to-centre estimate says 0.46 m)
+    occ = np.zeros((9, 9), dtype=bool)
+    occ[4, 4] = True
+    grid = OccupancyGrid(occ, resolution=0.5)
+    cells = {tuple(c) for c in roomy_cells(grid, ROBOT.radius)}
+    assert (5, 5) not in cells and (3, 3) not in cells  # diagonal to the corner
+    assert (4, 6) in cells and (2, 4) in cells  # 0.75 m from the shelf's faces
+    assert (5, 5) in {tuple(c) for c in grid.inflated(ROBOT.radius).free_cells()}
+    # on 1 m cells every free cell still qualifies
+    paper = load_layout("paper_30x30").grid
+    assert len(roomy_cells(paper, ROBOT.radius)) == len(paper.free_cells())
+    # and no random start on a generated layout overlaps a shelf (the env raises TaskError)
+    env = acodwa_env.parallel_env(layout="generated:0", n_robots=8, max_cycles=5)
+    for seed in range(10):
+        env.reset(seed=seed)

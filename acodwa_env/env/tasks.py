@@ -16,8 +16,35 @@ from numpy.typing import NDArray
 
 from acodwa_env.config import EnvConfig
 from acodwa_env.errors import TaskError
-from acodwa_env.grid import Cell
+from acodwa_env.grid import Cell, OccupancyGrid
 from acodwa_env.layouts import Layout, load_movingai_scen
+
+#: Margin over the footprint's bounding radius for random starts and goals, m.
+ROOMY_MARGIN = 0.02
+#: Step of the distance field that measures the clearance of cell centres, m (reads it to 2.5 cm).
+ROOMY_FIELD_STEP = 0.05
+
+
+def roomy_cells(grid: OccupancyGrid, radius: float) -> NDArray[np.int64]:
+    """Free cells where a robot of bounding radius ``radius`` fits at any heading.
+
+    The clearance of each cell centre to the shelves and the site edge is read from the grid's
+    5 cm distance field, so a centre diagonal to a shelf corner counts its distance to the corner
+    (0.35 m on 0.5 m cells, which the centre-to-centre estimate of
+    :meth:`OccupancyGrid.inflated` puts at 0.46 m: a robot turned there overlapped the corner).
+    With the 0.43 m radius of the default robot every free cell of a 1 m grid qualifies.
+
+    Args:
+        grid: the floor plan.
+        radius: the footprint's bounding radius, m.
+
+    Returns:
+        (n, 2) cells (ix, iy) whose clearance is at least ``radius + ROOMY_MARGIN``.
+    """
+    free = grid.free_cells()
+    xy = grid.cells_to_world(free)
+    clearance = grid.distance_field(ROOMY_FIELD_STEP).query(xy[:, 0], xy[:, 1])
+    return free[clearance >= radius + ROOMY_MARGIN]
 
 
 class TaskSampler:
@@ -42,11 +69,9 @@ class TaskSampler:
         self.config = config
         self.rng = rng
         self.grid = layout.grid
-        # cells whose centre is at least the footprint's bounding radius from every shelf: a
-        # robot fits there at any heading (every free cell of a 1 m grid; fewer on fine maps)
         roomy = self._cache.get("roomy")
         if roomy is None:
-            roomy = self.grid.inflated(config.robot.radius).free_cells()
+            roomy = roomy_cells(self.grid, config.robot.radius)
             self._cache["roomy"] = roomy
         self.free = roomy if len(roomy) else self.grid.free_cells()
         pick = layout.pickup_cells()

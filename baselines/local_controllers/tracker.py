@@ -8,6 +8,15 @@ the final goal. Its only use of the lidar is an emergency stop: when the predict
 command it wants to execute brings the footprint into contact with any lidar hit within
 ``ttc_stop`` = 1 s (time to collision < 1 s), it commands a stop and reports itself ``blocked``;
 the navigation policy replans the global path after 3 s blocked.
+
+The stop rule agrees with the goal tolerance: the predicted arc ends where the robot stops for
+its goal (the first sample within half the tolerance of it, where the goal's speed cap reaches
+0), so a shelf or wall beyond a goal that sits against it does not stop the final approach.
+After ``recovery_after`` seconds blocked the tracker **backs off**: it turns in place away from
+the point that blocks it (the first lidar hit its footprint would touch) and drives up to
+``backoff_distance`` away from it (forward: the robot has v_min = 0; backwards when
+v_min < 0), each phase with the same stop check and at most ``recovery_timeout`` seconds; then it
+re-approaches along the path, which the navigation policy has replanned meanwhile.
 """
 
 from __future__ import annotations
@@ -39,7 +48,14 @@ class PurePursuitTracker:
         inflation: footprint inflation for the contact check, m.
         n_circles: circles covering the footprint.
         check_dt: sample step of the contact check, s.
+        recovery_after: blocked time after which the tracker backs off, s (None: never).
+        backoff_distance: distance driven away from the blocking point, m.
+        backoff_speed: speed of the back-off drive, m/s.
+        recovery_timeout: longest duration of each back-off phase (turn, drive), s.
     """
+
+    #: The navigation policy hands the final goal at every step (the stop rule needs it).
+    wants_goal = True
 
     def __init__(
         self,
@@ -52,12 +68,25 @@ class PurePursuitTracker:
         inflation: float = 0.05,
         n_circles: int = 3,
         check_dt: float = 0.1,
+        recovery_after: float | None = 2.0,
+        backoff_distance: float = 0.5,
+        backoff_speed: float = 0.3,
+        recovery_timeout: float = 3.0,
     ) -> None:
         if not (v_max > 0 and ttc_stop > 0 and check_dt > 0 and k_curvature >= 0):
             raise ConfigError(
                 f"need v_max, ttc_stop, check_dt > 0 and k_curvature >= 0; got {v_max}, "
                 f"{ttc_stop}, {check_dt}, {k_curvature}"
             )
+        if recovery_after is not None and not recovery_after > 0:
+            raise ConfigError(f"recovery_after must be > 0 s or None, got {recovery_after!r}")
+        if not (backoff_distance > 0 and backoff_speed > 0 and recovery_timeout > 0):
+            raise ConfigError(
+                "need backoff_distance, backoff_speed, recovery_timeout > 0; got "
+                f"{backoff_distance}, {backoff_speed}, {recovery_timeout}"
+            )
+        self.recovery_after, self.backoff_distance = recovery_after, backoff_distance
+        self.backoff_speed, self.recovery_timeout = backoff_speed, recovery_timeout
         self.v_lim, self.k_curvature = v_max, k_curvature
         self.rotate_threshold, self.k_rotate = rotate_threshold, k_rotate
         self.ttc_stop, self.check_dt = ttc_stop, check_dt
@@ -68,6 +97,15 @@ class PurePursuitTracker:
         self.footprint = Footprint(inflation=inflation, n_circles=n_circles)
         self.blocked = False
         self.last: Decision | None = None
+        self._reset_recovery()
+
+    def _reset_recovery(self) -> None:
+        self.blocked_time = 0.0
+        self.phase: str | None = None  # None (tracking), "turn" or "drive"
+        self._phase_time = 0.0
+        self._away = 0.0  # heading away from the blocking point
+        self._phase_start = np.zeros(2)
+        self._blocker: NDArray[np.float64] | None = None
 
     def reset(self, context: EpisodeContext) -> None:
         """Takes the robot model of a new episode."""
@@ -79,6 +117,7 @@ class PurePursuitTracker:
         )
         self.blocked = False
         self.last = None
+        self._reset_recovery()
 
     def pursue(
         self, pose: Sequence[float], target: Sequence[float], goal: Sequence[float] | None
@@ -104,18 +143,51 @@ class PurePursuitTracker:
             u, w = u * w_max / abs(w), math.copysign(w_max, w)
         return u, w
 
-    def time_to_collision(
-        self, pose: Sequence[float], u: float, w: float, points: NDArray[np.float64]
-    ) -> float:
-        """First time the footprint on the arc (u, ω) touches a lidar point (inf if never)."""
+    def first_contact(
+        self,
+        pose: Sequence[float],
+        u: float,
+        w: float,
+        points: NDArray[np.float64],
+        goal: Sequence[float] | None = None,
+    ) -> tuple[float, NDArray[np.float64] | None]:
+        """First time the footprint on the arc (u, ω) touches a lidar point, and that point.
+
+        With ``goal`` the arc ends at its first sample within half the goal tolerance of the
+        goal: the robot stops there (the goal's speed cap is 0), so points it would only reach
+        beyond the goal do not count.
+
+        Returns:
+            (time, point), or (inf, None) if no point is touched within ``ttc_stop``.
+        """
         if points.size == 0:
-            return math.inf
+            return math.inf, None
         t = np.arange(0.0, self.ttc_stop + 1e-9, self.check_dt)
         x, y, th = rollout(pose, np.array([u]), np.array([w]), t)
+        x, y, th = x[0], y[0], th[0]
+        if goal is not None:
+            near = np.hypot(x - goal[0], y - goal[1]) <= 0.5 * self.goal_tolerance
+            if near.any():
+                stop = int(np.argmax(near)) + 1
+                t, x, y, th = t[:stop], x[:stop], y[:stop], th[:stop]
         fp = self.footprint
-        d = rectangle_point_distance(x[0], y[0], th[0], points, fp.half_length, fp.half_width)
-        touching = d < 0.0
-        return float(t[np.argmax(touching)]) if touching.any() else math.inf
+        touching = rectangle_point_distance(x, y, th, points, fp.half_length, fp.half_width) < 0
+        if not touching.any():
+            return math.inf, None
+        k = int(np.argmax(touching))
+        nearest = int(np.argmin(np.hypot(points[:, 0] - x[k], points[:, 1] - y[k])))
+        return float(t[k]), np.asarray(points[nearest], dtype=np.float64)
+
+    def time_to_collision(
+        self,
+        pose: Sequence[float],
+        u: float,
+        w: float,
+        points: NDArray[np.float64],
+        goal: Sequence[float] | None = None,
+    ) -> float:
+        """First time the footprint on the arc (u, ω) touches a lidar point (inf if never)."""
+        return self.first_contact(pose, u, w, points, goal)[0]
 
     def compute(
         self,
@@ -135,26 +207,68 @@ class PurePursuitTracker:
             velocity: measured (u, ω).
             target: look-ahead point on the global path, world.
             scan: the processed lidar scan (all hits are used for the stop).
-            goal: final goal when the target is the goal (the robot slows to stop there).
+            goal: the final goal: the robot slows to stop there, and the stop check ends there.
             path: unused (the target already follows the path).
             speed_cap: speed limit for the goal and sharp turns ahead, m/s.
 
         Returns:
-            The :class:`~baselines.local_controllers.dwa.Decision`; ``recovery == "stop"`` when
-            the time to collision is below ``ttc_stop``.
+            The :class:`~baselines.local_controllers.dwa.Decision`; ``recovery`` is ``"stop"``
+            when the time to collision is below ``ttc_stop``, ``"backoff"`` while backing off.
         """
-        u, w = self.pursue(pose, target, goal)
-        if speed_cap is not None and u > speed_cap:  # keep the curvature
-            w, u = w * speed_cap / u, speed_cap
-        u_check = max(u, float(velocity[0]))
-        ttc = self.time_to_collision(pose, u_check, w, scan.points)
-        # Turning in place is never blocked: it is how the tracker leaves a contact.
-        self.blocked = ttc < self.ttc_stop and u_check > 1e-3
-        recovery = "stop" if self.blocked else None
-        if self.blocked:
-            u, w = 0.0, 0.0
+        if self.phase is not None:
+            u, w, recovery = self._back_off(pose, scan)
+        else:
+            u, w = self.pursue(pose, target, goal)
+            if speed_cap is not None and u > speed_cap:  # keep the curvature
+                w, u = w * speed_cap / u, speed_cap
+            u_check = max(u, float(velocity[0]))
+            ttc, blocker = self.first_contact(pose, u_check, w, scan.points, goal)
+            # Turning in place is never blocked: it is how the tracker leaves a contact.
+            self.blocked = ttc < self.ttc_stop and u_check > 1e-3
+            recovery = "stop" if self.blocked else None
+            if self.blocked:
+                u, w = 0.0, 0.0
+                self._blocker = blocker
+            self.blocked_time = self.blocked_time + self.dt if self.blocked else 0.0
+            if self.recovery_after is not None and self.blocked_time >= self.recovery_after:
+                self._start_phase("turn", pose)
         t = np.arange(1, 11) * self.dt
         x, y, _ = rollout(pose, np.array([u]), np.array([w]), t)
         traj = np.vstack([[pose[0], pose[1]], np.stack([x[0], y[0]], axis=1)])
         self.last = Decision(u, w, traj, 1, 0 if self.blocked else 1, {}, {}, recovery)
         return self.last
+
+    def _start_phase(self, phase: str | None, pose: Sequence[float]) -> None:
+        self.phase, self._phase_time = phase, 0.0
+        self._phase_start = np.array(pose[:2], dtype=np.float64)
+        if phase is None:
+            self.blocked_time = 0.0
+        elif phase == "turn" and self._blocker is not None:
+            away = np.asarray(pose[:2]) - self._blocker
+            self._away = math.atan2(away[1], away[0])
+            if self.limits.v_min < 0:  # reversing leaves it: face the blocker, drive backwards
+                self._away = math.remainder(self._away + math.pi, 2 * math.pi)
+
+    def _back_off(self, pose: Sequence[float], scan: Scan) -> tuple[float, float, str]:
+        """One step of the back-off: turn away from the blocking point, then drive away."""
+        self._phase_time += self.dt
+        if self._phase_time > self.recovery_timeout:
+            self._start_phase("drive" if self.phase == "turn" else None, pose)
+            return 0.0, 0.0, "backoff"
+        if self.phase == "turn":
+            err = math.remainder(self._away - pose[2], 2 * math.pi)
+            if abs(err) < 0.2:
+                self._start_phase("drive", pose)
+                return 0.0, 0.0, "backoff"
+            w_max = self.limits.w_max
+            return 0.0, max(-w_max, min(w_max, self.k_rotate * err)), "backoff"
+        u = self.backoff_speed if self.limits.v_min >= 0 else -self.backoff_speed
+        u = max(u, self.limits.v_min)
+        driven = float(np.hypot(*(np.asarray(pose[:2]) - self._phase_start)))
+        if u == 0.0 or driven >= self.backoff_distance:
+            self._start_phase(None, pose)
+            return 0.0, 0.0, "backoff"
+        if self.time_to_collision(pose, u, 0.0, scan.points) < self.ttc_stop:
+            self._start_phase(None, pose)  # no room to back off: re-approach (and replan)
+            return 0.0, 0.0, "backoff"
+        return u, 0.0, "backoff"
