@@ -210,6 +210,11 @@ class EnvConfig(FrozenConfig):
     observation: Literal["dict", "flat"] = Field(
         "dict", description="dict observations, or one flat normalised Box for MLP learners"
     )
+    infos: Literal["numeric", "full"] = Field(
+        "numeric",
+        description="numeric: flat infos with fixed keys (tensor-friendly); full: also the nested "
+        "collisions/in_contact/reward_terms dicts and the reset context",
+    )
     render_lidar: bool = Field(False, description="draw lidar rays in renders")
     render_size: int = Field(600, ge=64, le=4096, description="rendered frame edge, pixels")
 

@@ -3,8 +3,8 @@
 The evaluation runs whole episodes of the *target* env (dict observations) through the
 :class:`acodwa_env.policy.Policy` interface, exactly as the evaluation runner does, and computes
 the project's metrics per robot-episode from the step infos: success (``reached_goal`` at least
-once), collision events (``infos["collisions"]``, all types), executed path length up to the
-arrival and turns (``acodwa_env.metrics``). Results go to TensorBoard (``eval/*``) and
+once), collision events (``infos["collisions_<type>"]``, all types), executed path length up to
+the arrival and turns (``acodwa_env.metrics``). Results go to TensorBoard (``eval/*``) and
 to ``eval.csv`` in the run folder (the learning curve).
 """
 
@@ -27,6 +27,7 @@ from acodwa_env.env import WarehouseEnv
 from acodwa_env.errors import CheckpointError
 from acodwa_env.geometry import path_length
 from acodwa_env.policy import Policy, agent_seed
+from acodwa_env.sim.contacts import KINDS
 
 EVAL_FIELDS = (
     "timesteps", "wall_s", "episodes", "success_rate", "collisions_per_robot_episode",
@@ -62,12 +63,12 @@ def evaluate_episodes(
     env = WarehouseEnv(env_config, overrides=["observation=dict"])
     succ, coll, lengths, turns, tasks, returns = [], [], [], [], [], []
     for seed in seeds:
-        obs, infos = env.reset(seed=int(seed))
+        obs, _ = env.reset(seed=int(seed))
         agents = list(env.agents)
         pols = {a: make_policy() for a in agents}
         for i, a in enumerate(agents):
-            pols[a].reset(infos[a]["context"], seed=agent_seed(int(seed), i))
-        poses = {a: [np.asarray(infos[a]["context"].start)] for a in agents}
+            pols[a].reset(env.episode_context(a), seed=agent_seed(int(seed), i))
+        poses = {a: [np.asarray(env.episode_context(a).start)] for a in agents}
         arrived = dict.fromkeys(agents, -1)
         n_coll = dict.fromkeys(agents, 0)
         ret = dict.fromkeys(agents, 0.0)
@@ -77,7 +78,7 @@ def evaluate_episodes(
             obs, rew, _, _, infos = env.step(acts)
             for a, inf in infos.items():
                 poses[a].append(np.asarray(inf["pose"]))
-                n_coll[a] += int(sum(inf["collisions"].values()))
+                n_coll[a] += sum(int(inf[f"collisions_{k}"]) for k in KINDS)
                 ret[a] += float(rew[a])
                 done_tasks[a] = int(inf["tasks_completed"])
                 if inf["reached_goal"] and arrived[a] < 0:

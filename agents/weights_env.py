@@ -183,8 +183,8 @@ class DWAWeightsEnv(ParallelEnv):
         policy_seeds = self._root.spawn(1)[0].generate_state(len(self.possible_agents))
         self.agents = list(self.env.agents)
         for i, a in enumerate(self.agents):
-            self.navs[a].reset(infos[a]["context"], seed=int(policy_seeds[i]))
-        self._flat = ObservationFlattener(infos[self.agents[0]]["context"])
+            self.navs[a].reset(self.env.episode_context(a), seed=int(policy_seeds[i]))
+        self._flat = ObservationFlattener(self.env.episode_context(self.agents[0]))
         return self._features(obs), infos
 
     def step(self, actions: Mapping[str, Any]) -> tuple[dict, dict, dict, dict, dict]:

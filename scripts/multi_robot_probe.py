@@ -48,6 +48,7 @@ sys.path.insert(0, str(ROOT))
 
 import acodwa_env  # noqa: E402
 from acodwa_env.policy import agent_seed  # noqa: E402
+from acodwa_env.sim.contacts import KINDS  # noqa: E402
 from acodwa_env.sim.robot import OBSTACLE, ROBOT, SHELF, WALL  # noqa: E402
 from baselines.local_controllers.critics import rectangle_point_distance  # noqa: E402
 from baselines.registry import make_policy  # noqa: E402
@@ -135,7 +136,7 @@ def run_one(
     agents = list(env.agents)
     pols = {a: make_policy(policy, **(overrides or {})) for a in agents}
     for k, a in enumerate(agents):
-        pols[a].reset(infos[a]["context"], seed=agent_seed(seed, k))
+        pols[a].reset(env.episode_context(a), seed=agent_seed(seed, k))
     u = env.unwrapped if hasattr(env, "unwrapped") else env
     world = u.world
     tracker = world.contacts
@@ -194,7 +195,8 @@ def run_one(
             clear.append(min(d) if d else 2.0)
         for a, info in infos.items():
             tasks[a] = info["tasks_completed"]
-            for kind, on in info["in_contact"].items():
+            for kind in KINDS:
+                on = info[f"in_contact_{kind}"]
                 contact_time[kind] += dt * (0.5 if kind == "robot" else 1.0) * bool(on)
         for kind, t_ev, key, counted, other, i in log[n_log:]:
             if kind != "begin" or not counted:
@@ -218,7 +220,7 @@ def run_one(
                 if other == OBSTACLE:
                     obstacle_events["pushed_by_worker" if v_i < 0.1 else "robot_into_worker"] += 1
                 else:
-                    pushed = infos[f"robot_{i}"]["in_contact"]["robot"]
+                    pushed = infos[f"robot_{i}"]["in_contact_robot"]
                     d_i = pols[f"robot_{i}"].decision
                     mode = "none" if d_i is None or d_i.recovery is None else d_i.recovery
                     static_events[("pushed_by_robot" if pushed else (

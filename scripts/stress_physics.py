@@ -37,6 +37,7 @@ import numpy as np
 import pymunk
 
 import acodwa_env
+from acodwa_env.sim.contacts import KINDS
 from acodwa_env.sim.robot import OBSTACLE, ROBOT, SHELF, WALL
 
 PENETRATION_LIMIT = 0.05  # m: how deep a robot may sink into a shelf (min_clearance > -5 cm)
@@ -296,12 +297,12 @@ def run_stress(
                     report.incidents.append({
                         "step": report.steps, "robot": a,
                         "min_clearance": round(info["min_clearance"], 4),
-                        "in_contact": info["in_contact"],
+                        "in_contact": {k: info[f"in_contact_{k}"] for k in KINDS},
                         "pymunk_overlap": dict(zip(("static", "robot", "obstacle"),
                                                    depth[index[a]].round(4).tolist(), strict=True)),
                     })  # fmt: skip
-                for k, v in info["collisions"].items():
-                    report.collisions[k] += v
+                for k in KINDS:
+                    report.collisions[k] += info[f"collisions_{k}"]
                 report.tasks_completed += int(info["reached_goal"])
             if not (_finite(obs) and _finite(rew) and _finite(infos) and _finite(env.state())):
                 report.nonfinite += 1

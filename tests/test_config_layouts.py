@@ -105,10 +105,10 @@ def test_movingai_scenario_rows_drive_the_env():
         layout=str(packaged_file("warehouse-10-20-10-2-1.map")), n_robots=3,
         tasks={"scenario": str(packaged_file("warehouse-10-20-10-2-1-random-1.scen"))},
     )  # fmt: skip
-    _, infos = env.reset(seed=0)
+    env.reset(seed=0)
     rows = load_movingai_scen(packaged_file("warehouse-10-20-10-2-1-random-1.scen"), env.layout)
     for i in range(3):
-        ctx = infos[f"robot_{i}"]["context"]
+        ctx = env.episode_context(f"robot_{i}")
         assert env.layout.grid.world_to_cell(*ctx.start[:2]) == rows[i].start
         assert env.layout.grid.world_to_cell(*ctx.goal) == rows[i].goal
 

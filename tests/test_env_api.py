@@ -7,6 +7,7 @@ import pytest
 from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, render_test
 
 import acodwa_env
+from acodwa_env.sim.contacts import KINDS
 
 
 @pytest.mark.parametrize(
@@ -75,7 +76,7 @@ def _rollout(seed, steps=520):
             o = obs[a]
             out.append(
                 (a, o["lidar"].tobytes(), o["pose"].tobytes(), rew[a], term[a], trunc[a],
-                 tuple(info[a]["collisions"].values()), info[a]["tasks_completed"])
+                 tuple(info[a][f"collisions_{k}"] for k in KINDS), info[a]["tasks_completed"])
             )  # fmt: skip
     return out
 
@@ -91,9 +92,9 @@ def test_full_rollout_determinism():
 def test_reset_seed_sequence_is_reproducible():
     env = acodwa_env.parallel_env(n_robots=3)
     env.reset(seed=5)
-    first = [env.reset()[1]["robot_0"]["context"].start for _ in range(3)]
+    first = [(env.reset(), env.episode_context("robot_0").start)[1] for _ in range(3)]
     env.reset(seed=5)
-    second = [env.reset()[1]["robot_0"]["context"].start for _ in range(3)]
+    second = [(env.reset(), env.episode_context("robot_0").start)[1] for _ in range(3)]
     assert first == second
     assert len(set(first)) == 3
 
@@ -101,8 +102,8 @@ def test_reset_seed_sequence_is_reproducible():
 def test_noise_does_not_move_spawns():
     a = acodwa_env.parallel_env(n_robots=4)
     b = acodwa_env.parallel_env(n_robots=4, lidar={"noise_std": 0.1})
-    sa = a.reset(seed=11)[1]
-    sb = b.reset(seed=11)[1]
-    for k in sa:
-        assert sa[k]["context"].start == sb[k]["context"].start
-        assert sa[k]["context"].goal == sb[k]["context"].goal
+    a.reset(seed=11)
+    b.reset(seed=11)
+    for k in a.agents:
+        assert a.episode_context(k).start == b.episode_context(k).start
+        assert a.episode_context(k).goal == b.episode_context(k).goal

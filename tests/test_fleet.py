@@ -94,7 +94,7 @@ def _run_fleet(n, seed, steps, *, hold=None, workers=0):
             actions[hold[0]] = np.array([-1.0, 0.0], np.float32)  # v = v_min = 0: held
         obs, _, _, _, infos = env.step(actions)
         step += 1
-        robot_events += sum(int(i["collisions"]["robot"]) for i in infos.values())
+        robot_events += sum(int(i["collisions_robot"]) for i in infos.values())
         tasks = max(tasks, sum(int(i["tasks_completed"]) for i in infos.values()))
         poses.append(np.array([infos[a]["pose"] for a in sorted(infos)]))
     return robot_events, tasks, np.array(poses), pols
@@ -162,7 +162,7 @@ def test_the_lower_priority_robot_yields_where_paths_cross():
     events = 0
     while env.agents:
         obs, _, _, _, infos = env.step({a: pols[a].act(obs[a]) for a in env.agents})
-        events += sum(int(i["collisions"]["robot"]) for i in infos.values())
+        events += sum(int(i["collisions_robot"]) for i in infos.values())
     assert pols["robot_1"].yield_steps > 0  # equal task age: the higher id yields
     assert pols["robot_0"].yield_steps == 0
     assert events == 0

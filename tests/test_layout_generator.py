@@ -155,11 +155,11 @@ def test_env_runs_random_and_handling_tasks_on_a_generated_layout():
     env = acodwa_env.parallel_env(
         layout="generated:3", n_robots=3, tasks={"min_distance": 15.0}, max_cycles=20
     )
-    obs, infos = env.reset(seed=0)
+    obs, _ = env.reset(seed=0)
     layout = env.unwrapped.layout
     assert layout.name == "generated_3" and layout.grid.resolution == CELL_SIZE
     for a in env.agents:
-        ctx = infos[a]["context"]
+        ctx = env.episode_context(a)
         assert np.hypot(ctx.goal[0] - ctx.start[0], ctx.goal[1] - ctx.start[1]) >= 15.0
     for _ in range(5):
         obs, *_ = env.step({a: np.array([0.0, 0.5], np.float32) for a in env.agents})

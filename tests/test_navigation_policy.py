@@ -11,6 +11,7 @@ from acodwa_env.errors import ConfigError, PlanningError
 from acodwa_env.kinematics import decode_action
 from acodwa_env.metrics import convergence_iteration
 from acodwa_env.policy import Policy, RandomPolicy
+from acodwa_env.sim.contacts import KINDS
 from baselines.local_controllers.obstacles import (
     ObstacleSource,
     ObstacleTracker,
@@ -284,12 +285,12 @@ def _drive(name, n_robots, max_cycles, seed=0, **overrides):
     pols = {}
     for a in env.agents:
         pols[a] = make_policy(name, **overrides)
-        pols[a].reset(infos[a]["context"], seed=seed)
+        pols[a].reset(env.episode_context(a), seed=seed)
     arrived, collisions = set(), 0
     while env.agents:
         obs, _, _, _, infos = env.step({a: pols[a].act(obs[a]) for a in env.agents})
         for a, info in infos.items():
-            collisions += sum(info["collisions"].values())
+            collisions += sum(info[f"collisions_{k}"] for k in KINDS)
             if info["reached_goal"]:
                 arrived.add(a)
     return arrived, collisions

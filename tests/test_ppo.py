@@ -82,8 +82,8 @@ def test_flattener_reproduces_the_env_flat_observation():
     flat_env = acodwa_env.parallel_env("configs/env/small_open.yaml", observation="flat")
     dict_env = acodwa_env.parallel_env("configs/env/small_open.yaml", observation="dict")
     fo, _ = flat_env.reset(seed=5)
-    do, infos = dict_env.reset(seed=5)
-    flat = ObservationFlattener(infos["robot_0"]["context"])
+    do, _ = dict_env.reset(seed=5)
+    flat = ObservationFlattener(dict_env.episode_context("robot_0"))
     rng = np.random.default_rng(0)
     for _ in range(20):
         for a in dict_env.agents:
@@ -155,9 +155,9 @@ def test_plain_sb3_zip_without_metadata_is_rejected(tmp_path, tiny_run):
 def test_wrong_observation_space_and_env_version(tiny_run, monkeypatch):
     pol = PPOPolicy(checkpoint=tiny_run / "final_model.zip")
     env = acodwa_env.parallel_env("configs/env/small_open.yaml", overrides=["lidar.n_rays=16"])
-    _, infos = env.reset(seed=0)
+    env.reset(seed=0)
     with pytest.raises(CheckpointError, match=r"lidar\.n_rays: checkpoint 32, env 16"):
-        pol.reset(infos["robot_0"]["context"], seed=0)
+        pol.reset(env.episode_context("robot_0"), seed=0)
     import agents.ppo
 
     monkeypatch.setattr(agents.ppo.acodwa_env, "__version__", "9.9.9")
@@ -199,8 +199,8 @@ def test_ppo_dwa_tiny_train_and_policy(tmp_path):
     out = train(cfg)
     pol = PPODWAPolicy(checkpoint=out / "final_model.zip")
     denv = acodwa_env.parallel_env("configs/env/small_open.yaml", max_cycles=10)
-    o, infos = denv.reset(seed=1)
-    pol.reset(infos["robot_0"]["context"], seed=1)
+    o, _ = denv.reset(seed=1)
+    pol.reset(denv.episode_context("robot_0"), seed=1)
     a = pol.act(o["robot_0"])
     assert a.shape == (2,) and np.all(np.abs(a) <= 1)
     assert "mean_dwa_weights" in pol.stats()

@@ -26,6 +26,7 @@ import numpy as np
 import pytest
 
 import acodwa_env
+from acodwa_env.sim.contacts import KINDS
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG: dict[str, Any] = {
@@ -60,7 +61,7 @@ def _step_digest(h: Any, out: tuple) -> None:
     _feed(h, term)
     _feed(h, trunc)
     for a in sorted(infos):
-        _feed(h, {k: infos[a][k] for k in ("collisions", "pose", "min_clearance", "goal")})
+        _feed(h, dict(infos[a]))
 
 
 def rollout_digest(seed: int, steps: int = 150, env: Any = None, start: int = 0) -> str:
@@ -120,8 +121,9 @@ def _lockstep(a: Any, b: Any, steps: int, seed: int, *, strict: bool = True) -> 
             continue
         for x in out_a[4]:
             ia, ib = out_a[4][x], out_b[4][x]
-            assert ia["collisions"] == ib["collisions"]
-            events += sum(ia["collisions"].values())
+            coll = [f"collisions_{k}" for k in KINDS]
+            assert [ia[k] for k in coll] == [ib[k] for k in coll]
+            events += sum(ia[k] for k in coll)
             worst = max(worst, float(np.abs(ia["pose"] - ib["pose"]).max()))
             for k in out_a[0][x]:
                 np.testing.assert_allclose(out_a[0][x][k], out_b[0][x][k], atol=1e-4)

@@ -67,13 +67,13 @@ def test_drive_into_wall_one_event_and_stops():
     xs = []
     for _ in range(120):
         _, _, _, _, info = env.step({"robot_0": full})
-        events += info["robot_0"]["collisions"]["static"]
+        events += info["robot_0"]["collisions_static"]
         xs.append(info["robot_0"]["pose"][0])
     assert events == 1
     # front face at the wall x = 10: centre at 10 - 0.35, within slop and solver tolerance
     assert abs(xs[-1] - (10.0 - 0.35)) < 0.03
     assert abs(xs[-1] - xs[-20]) < 1e-3
-    assert info["robot_0"]["in_contact"]["static"]
+    assert info["robot_0"]["in_contact_static"]
 
 
 def test_no_tunnelling_through_shelves_at_full_speed():
@@ -102,7 +102,7 @@ def test_robot_robot_collision_counted_once_for_both():
     for _ in range(60):
         _, _, _, _, info = env.step({"robot_0": go, "robot_1": go})
         for a in tot:
-            tot[a] += info[a]["collisions"]["robot"]
+            tot[a] += info[a]["collisions_robot"]
     assert tot == {"robot_0": 1, "robot_1": 1}
     assert env.world.contacts.totals[:, 0].tolist() == [1, 1]
 
@@ -165,7 +165,7 @@ def test_goal_reached_terminates_and_parks():
         if term["robot_0"]:
             done = True
             assert info["robot_0"]["reached_goal"]
-            assert info["robot_0"]["reward_terms"]["goal"] == env.config.rewards.goal
+            assert info["robot_0"]["reward_goal"] == env.config.rewards.goal
             break
     assert done and env.agents == []
 

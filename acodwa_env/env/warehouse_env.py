@@ -13,6 +13,7 @@ from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
 from acodwa_env.config import EnvConfig, load_config, substep_motion_problem
+from acodwa_env.env.infos import step_info, step_reward
 from acodwa_env.env.observations import ObservationBuilder
 from acodwa_env.env.rendering import Overlay, Renderer
 from acodwa_env.env.rewards import TERMS, GoalDistance, reward_terms
@@ -22,7 +23,6 @@ from acodwa_env.fleet import FleetChannel
 from acodwa_env.kinematics import decode_actions
 from acodwa_env.layouts import Layout, load_layout
 from acodwa_env.policy import EpisodeContext
-from acodwa_env.sim.contacts import KINDS
 from acodwa_env.sim.layout import WALL_THICKNESS
 from acodwa_env.sim.world import World
 
@@ -59,7 +59,7 @@ class WarehouseEnv(ParallelEnv):
     centralised critics.
 
     ## Rewards
-    A weighted sum of named terms, each reported in ``infos[agent]["reward_terms"]``:
+    A weighted sum of named terms, each reported in ``infos[agent]["reward_<term>"]``:
 
     ==================  ======  ===============================================
     term                weight  per step
@@ -78,6 +78,14 @@ class WarehouseEnv(ParallelEnv):
     away and reachable. Random headings. All randomness comes from ``reset(seed)`` through
     independent streams (tasks, obstacles, sensor noise), so enabling noise does not move
     the spawn points.
+
+    ## Infos
+    One flat mapping per agent with the same keys every step, reset included
+    (:data:`acodwa_env.env.infos.INFO_KEYS`: pose, velocity, goal, collision and contact flags
+    by kind, clearance, reward terms, time), each a number or a fixed-shape array
+    (``infos="numeric"``, default). ``infos="full"`` adds the nested ``collisions``,
+    ``in_contact`` and ``reward_terms`` dicts and, at reset, the ``context``. The
+    :class:`~acodwa_env.policy.EpisodeContext` is :meth:`episode_context` in either mode.
 
     ## Episode end
     Per robot: terminated on arrival (``|p - goal| <= tasks.goal_tolerance``) in single mode,
@@ -178,7 +186,8 @@ class WarehouseEnv(ParallelEnv):
             options: unused; accepted for API compatibility.
 
         Returns:
-            Observations and infos (``infos[agent]["context"]`` holds the EpisodeContext).
+            Observations and infos (with ``infos="full"``, ``infos[agent]["context"]`` holds
+            the EpisodeContext; in either mode :meth:`episode_context` returns it).
         """
         if seed is not None and (
             isinstance(seed, (bool, np.bool_))
@@ -254,8 +263,9 @@ class WarehouseEnv(ParallelEnv):
             for i, a in enumerate(self.possible_agents)
         }
         obs, infos = self._observe(poses, np.zeros(n, bool), None, None)
-        for a in self.agents:
-            infos[a]["context"] = self._contexts[a]
+        if cfg.infos == "full":
+            for a in self.agents:
+                infos[a]["context"] = self._contexts[a]
         return obs, infos
 
     def episode_context(self, agent: str) -> EpisodeContext:
@@ -371,7 +381,7 @@ class WarehouseEnv(ParallelEnv):
         truncate = self.num_cycles >= self.max_cycles
         for a in self.agents:
             i = self.agent_name_mapping[a]
-            rewards[a] = float(sum(infos[a]["reward_terms"].values()))
+            rewards[a] = step_reward(infos[a])
             hit = bool(events[i].any()) and cfg.terminate_on_collision
             terminations[a] = bool((reached[i] and not handling) or hit)
             truncations[a] = bool(truncate and not terminations[a])
@@ -409,6 +419,7 @@ class WarehouseEnv(ParallelEnv):
         clearance = world.clearance(poses, bodies, active)
         touching = world.contacts.touching > 0
         weights = self.config.rewards
+        full = self.config.infos == "full"
         zero_ev = np.zeros(3, dtype=np.int64)
         dets = self._camera(poses, bodies, live) if self._perception is not None else None
         built = self._obs.build(scans, poses, vel, self._goals, live, dets)
@@ -421,18 +432,19 @@ class WarehouseEnv(ParallelEnv):
             terms = reward_terms(
                 weights, 0.0 if progress is None else float(progress[i]), bool(reached[i]), ev
             )
-            infos[a] = {
-                "pose": poses[i].copy(),
-                "velocity": vel[i].copy(),
-                "goal": self._goals[i].copy(),
-                "reached_goal": bool(reached[i]),
-                "tasks_completed": int(self._tasks_done[i]),
-                "collisions": dict(zip(KINDS, ev.tolist(), strict=True)),
-                "in_contact": dict(zip(KINDS, touching[i].tolist(), strict=True)),
-                "min_clearance": float(clearance[i]),
-                "reward_terms": terms,
-                "time": time_now,
-            }
+            infos[a] = step_info(
+                pose=poses[i],
+                velocity=vel[i],
+                goal=self._goals[i],
+                reached=bool(reached[i]),
+                tasks_completed=int(self._tasks_done[i]),
+                events=ev,
+                touching=touching[i],
+                clearance=float(clearance[i]),
+                terms=terms,
+                time=time_now,
+                full=full,
+            )
         return obs, infos
 
     def _camera(

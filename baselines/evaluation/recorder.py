@@ -80,11 +80,9 @@ class TrajectoryRecorder:
                 continue
             tr.poses.append(np.asarray(info["pose"], dtype=np.float64)[:3])
             tr.times.append(float(info.get("time", math.nan)))
-            coll = info.get("collisions", {}) or {}
-            cont = info.get("in_contact", {}) or {}
             for t in COLLISION_TYPES:
-                tr.collisions[t].append(int(coll.get(t, 0)))
-                tr.in_contact[t].append(bool(cont.get(t, False)))
+                tr.collisions[t].append(int(info.get(f"collisions_{t}", 0)))
+                tr.in_contact[t].append(bool(info.get(f"in_contact_{t}", False)))
             tr.min_clearance.append(float(info.get("min_clearance", math.inf)))
             tr.reached.append(bool(info.get("reached_goal", False)))
             tr.tasks_completed = int(info.get("tasks_completed", tr.tasks_completed))

@@ -1,7 +1,7 @@
 """Runs episodes (one scenario x policy x seed each) and whole sweeps into a run folder.
 
 One episode: build the env from its config, ``reset(seed)``, build one policy per agent and reset
-it with ``infos[agent]["context"]`` and a per-agent seed derived from the episode seed
+it with ``env.unwrapped.episode_context(agent)`` and a per-agent seed derived from the episode seed
 (``SeedSequence([seed, agent_index])``, so every policy sees the same seeds), then loop
 ``act``/``step`` handing each policy only its own observation. The recorder keeps the step infos;
 the metric rows are computed at the end. A crash becomes failure rows carrying the traceback.
@@ -158,9 +158,9 @@ def run_episode(
     env = None
     try:
         env = make_env(task.env_entry_point, cfg, "rgb_array" if render else None)
-        obs, infos = env.reset(seed=task.seed)
+        obs, _ = env.reset(seed=task.seed)
         agents = list(env.agents)
-        contexts = {a: infos[a]["context"] for a in agents}
+        contexts = {a: env.unwrapped.episode_context(a) for a in agents}
         policies = {a: build_policy(task.policy.spec, task.policy.params) for a in agents}
         for i, a in enumerate(agents):
             policies[a].reset(contexts[a], seed=agent_seed(task.seed, i))
