@@ -5,18 +5,24 @@ Quick start::
     import acodwa_env
     env = acodwa_env.parallel_env(n_robots=4)
     obs, infos = env.reset(seed=0)
+
+    single = acodwa_env.gym_env()  # robot_0 alone, a gymnasium.Env ("acodwa/WarehouseNav-v0")
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from acodwa_env.config import EnvConfig, load_config
-from acodwa_env.env import WarehouseEnv
+from acodwa_env.env import SingleRobotEnv, WarehouseEnv
+from acodwa_env.policy import Policy
 
 __version__ = "0.1.0"
 #: Registry id: ``pettingzoo.make("parallel", ENV_ID)``.
 ENV_ID = "acodwa/Warehouse-v0"
+#: Gymnasium id of the single-robot env: ``gymnasium.make(GYM_ENV_ID)``.
+GYM_ENV_ID = "acodwa/WarehouseNav-v0"
 
 
 def parallel_env(config: Any = None, render_mode: str | None = None, **kwargs: Any) -> WarehouseEnv:
@@ -49,6 +55,27 @@ def env(config: Any = None, render_mode: str | None = None, **kwargs: Any) -> An
     return wrappers.OrderEnforcingWrapper(wrappers.AssertOutOfBoundsWrapper(aec))
 
 
+def gym_env(
+    config: Any = None,
+    render_mode: str | None = None,
+    others: Callable[[], Policy] | None = None,
+    **kwargs: Any,
+) -> SingleRobotEnv:
+    """Builds the single-robot Gymnasium environment of ``robot_0``.
+
+    Args:
+        config: an EnvConfig, a dict, a YAML path, or None for the defaults.
+        render_mode: ``"rgb_array"``, ``"human"`` or None.
+        others: builds one policy per other robot (``RandomPolicy``,
+            ``lambda: make_policy("aco_dwa")``); None: robot_0 is alone (``n_robots`` = 1).
+        **kwargs: config overrides (``max_cycles=300``) or ``overrides=["robot.v_max=1.5"]``.
+
+    Returns:
+        The environment (a :class:`gymnasium.Env`).
+    """
+    return SingleRobotEnv(config, render_mode=render_mode, others=others, **kwargs)
+
+
 def _register() -> None:
     try:
         from pettingzoo import register
@@ -61,16 +88,23 @@ def _register() -> None:
             spec(kind, ENV_ID)
         except Exception:  # "not registered yet" is the normal case
             register(kind, ENV_ID, entry)
+    import gymnasium
+
+    if GYM_ENV_ID not in gymnasium.registry:  # importing twice (reload) must not warn
+        gymnasium.register(GYM_ENV_ID, entry_point="acodwa_env:gym_env")
 
 
 _register()
 
 __all__ = [
     "ENV_ID",
+    "GYM_ENV_ID",
     "EnvConfig",
+    "SingleRobotEnv",
     "WarehouseEnv",
     "__version__",
     "env",
+    "gym_env",
     "load_config",
     "parallel_env",
     "raw_env",
