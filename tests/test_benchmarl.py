@@ -17,7 +17,6 @@ from torchrl.envs.utils import check_env_specs
 
 from agents.benchmarl.task import WarehouseTask
 
-pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 ROOT = Path(__file__).resolve().parents[1]
 
 
