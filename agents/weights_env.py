@@ -73,13 +73,14 @@ class WeightedNavigation:
         from baselines.local_controllers.dwa import DynamicWindowController
         from baselines.registry import make_policy
 
-        self.policy: Any = make_policy(planner, **dict(planner_overrides))
-        if not isinstance(getattr(self.policy, "local", None), DynamicWindowController):
+        policy: Any = make_policy(planner, **dict(planner_overrides))
+        self.policy = policy
+        if not isinstance(getattr(policy, "local", None), DynamicWindowController):
             raise ValueError(f"planner {planner!r} has no DWA local controller to weight")
-        if self.policy.local.weight_adapter is not None:
+        if policy.local.weight_adapter is not None:
             raise ValueError(f"planner {planner!r} already adapts its weights; use aco_dwa_fixed")
         self.temperature = temperature
-        self.prior = tuple(prior)
+        self.prior = (float(prior[0]), float(prior[1]), float(prior[2]))
         self.angles: NDArray[np.float64] = np.zeros(0)
         self.front: NDArray[np.bool_] = np.zeros(0, dtype=bool)
         self.range = 1.0

@@ -28,11 +28,11 @@ from __future__ import annotations
 import math
 import time
 import zlib
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any, Protocol
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from acodwa_env.errors import ConfigError, PlanningError
 from acodwa_env.geometry import wrap_angles
@@ -59,15 +59,20 @@ class LocalController(Protocol):
 
     def compute(
         self,
-        pose: Sequence[float],
-        velocity: Sequence[float],
-        target: Sequence[float],
+        pose: ArrayLike,
+        velocity: ArrayLike,
+        target: ArrayLike,
         scan: Scan,
         *,
-        goal: Sequence[float] | None = None,
+        goal: ArrayLike | None = None,
         path: NDArray[np.float64] | None = None,
+        speed_cap: float | None = None,
     ) -> Decision:
-        """One decision."""
+        """One decision from the pose, the measured (v, ω), the carrot ``target`` and the scan.
+
+        ``goal`` is the current goal, ``path`` the path ahead, ``speed_cap`` a speed limit from
+        the path's corners (m/s).
+        """
         ...
 
 
@@ -247,7 +252,9 @@ class NavigationPolicy:
             replan_iterations = int(replan_iterations)
         self.replan_iterations = replan_iterations
         try:
-            self.source = ObstacleSource(obstacle_source, track=track_obstacles, tracker=tracker)
+            self.source = ObstacleSource(
+                obstacle_source, track=track_obstacles, tracker=dict(tracker or {})
+            )
             self.traffic = None if traffic is None else TrafficRules(**traffic)
         except TypeError as exc:
             raise ConfigError(f"navigation.tracker / navigation.traffic: {exc}") from None
@@ -262,13 +269,15 @@ class NavigationPolicy:
             PlanningError: if the goal cannot be reached and ``on_unreachable == "raise"``.
         """
         self.context = context
+        self.grid_name = context.layout.name
         self._rng = np.random.default_rng(seed)
         grid = context.layout.grid
         radius = 0.5 * context.robot.width + self.inflation_margin
         self.grid = grid.inflated(radius) if self.inflate else grid
         self.field = static_distance_field(grid)
+        self._heuristic_weight = None
         if self.global_gap_heuristic:  # static map only: the same for every episode on it
-            self.global_planner.heuristic_weight = gap_heuristic_weight(  # type: ignore[union-attr]
+            self._heuristic_weight = gap_heuristic_weight(
                 self.grid, self.gap_kappa, self.gap_radius
             )
         self.local.reset(context)
@@ -313,7 +322,7 @@ class NavigationPolicy:
             if self.on_unreachable == "raise":
                 raise PlanningError(
                     f"{self.name}: no global path from {tuple(position)} (cell {start}) to goal "
-                    f"{tuple(self.goal)} (cell {goal}) on layout {self.context.layout.name!r}: "
+                    f"{tuple(self.goal)} (cell {goal}) on layout {self.grid_name!r}: "
                     f"{exc}; choose a reachable goal or set on_unreachable='straight'"
                 ) from exc
             self.path = np.stack([position, self.goal])
@@ -331,14 +340,14 @@ class NavigationPolicy:
     ) -> PlanResult:
         """One global plan; after the first of the episode with ``replan_iterations``."""
         planner, key = self.global_planner, self._budget_key
-        if first or self.replan_iterations is None or key is None:
-            return planner.plan(grid, start, goal, self._rng)  # type: ignore[union-attr]
-        full = planner.params[key]  # type: ignore[union-attr]
-        planner.params[key] = min(self.replan_iterations, full)  # type: ignore[union-attr]
-        try:
-            return planner.plan(grid, start, goal, self._rng)  # type: ignore[union-attr]
-        finally:
-            planner.params[key] = full  # type: ignore[union-attr]
+        assert planner is not None, "a plan needs a global planner"
+        budget = None
+        if not first and self.replan_iterations is not None and key is not None:
+            budget = min(self.replan_iterations, int(planner.params[key]))  # type: ignore[attr-defined]
+        extra: dict[str, Any] = {}
+        if self._heuristic_weight is not None:
+            extra["heuristic_weight"] = self._heuristic_weight
+        return planner.plan(grid, start, goal, self._rng, iterations=budget, **extra)
 
     @staticmethod
     def _plan_stats(r: PlanResult, reason: str) -> dict[str, Any]:
@@ -411,7 +420,7 @@ class NavigationPolicy:
             self._blocked = 0.0
             self._plan(pose[:2], reason="new_goal")
         scan = self.source.scan(
-            observation, pose, ctx.ray_angles, ctx.lidar.range, self.field, self._time
+            dict(observation), pose, ctx.ray_angles, ctx.lidar.range, self.field, self._time
         )
         target, final = self._target(pose[:2])
         local_path = self._local_path(pose)
@@ -476,8 +485,9 @@ class NavigationPolicy:
         markers: list[Any] = []
         if self.path is not None:
             polylines.append((self.path.copy(), (40, 110, 255)))
-        if getattr(self, "decision", None) is not None:
-            polylines.append((self.decision.trajectory.copy(), (40, 200, 60)))
+        decision = getattr(self, "decision", None)
+        if decision is not None:
+            polylines.append((decision.trajectory.copy(), (40, 200, 60)))
         adapter = getattr(self.local, "weight_adapter", None)
         if isinstance(adapter, GapPheromoneWeights):
             for gap in adapter.gaps:

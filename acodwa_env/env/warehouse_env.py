@@ -118,7 +118,8 @@ class WarehouseEnv(ParallelEnv):
         cfg = load_config(config, overrides)
         if kwargs:
             cfg = load_config(cfg, kwargs)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+        modes: list[str] = list(self.metadata["render_modes"])  # type: ignore[call-overload]
+        if render_mode is not None and render_mode not in modes:
             raise ValueError(
                 f"render_mode={render_mode!r} is not supported; use one of "
                 f"{self.metadata['render_modes']} or None"
@@ -349,6 +350,8 @@ class WarehouseEnv(ParallelEnv):
     def _advance(self, targets: NDArray[np.float64]) -> tuple[dict, dict, dict, dict, dict]:
         """The step after validation: physics, tasks, rewards, observations."""
         world = self.world
+        if world is None:
+            raise RuntimeError("call reset() before step()")
         world.step(targets, self._alive)
         self.num_cycles += 1
         poses, _ = world.state()
@@ -380,18 +383,18 @@ class WarehouseEnv(ParallelEnv):
         truncations: dict[str, bool] = {}
         truncate = self.num_cycles >= self.max_cycles
         for a in self.agents:
-            i = self.agent_name_mapping[a]
+            k = self.agent_name_mapping[a]
             rewards[a] = step_reward(infos[a])
-            hit = bool(events[i].any()) and cfg.terminate_on_collision
-            terminations[a] = bool((reached[i] and not handling) or hit)
+            hit = bool(events[k].any()) and cfg.terminate_on_collision
+            terminations[a] = bool((reached[k] and not handling) or hit)
             truncations[a] = bool(truncate and not terminations[a])
         for a in list(self.agents):
             if terminations[a] or truncations[a]:
-                i = self.agent_name_mapping[a]
-                self._alive[i] = False
+                k = self.agent_name_mapping[a]
+                self._alive[k] = False
                 if cfg.finished_robots == "remove":
-                    world.remove_robot(i)
-                    self._present[i] = False
+                    world.remove_robot(k)
+                    self._present[k] = False
         self.agents = [a for a in self.agents if not (terminations[a] or truncations[a])]
         if self.render_mode == "human":
             self.render()

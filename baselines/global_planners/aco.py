@@ -299,13 +299,14 @@ class AntColonyPlanner:
             self.heuristic_weight = hw
 
     def edge_tables(
-        self, grid: OccupancyGrid, goal: Cell
+        self, grid: OccupancyGrid, goal: Cell, heuristic_weight: NDArray[np.float64] | None = None
     ) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """Neighbour table, move lengths D_ij, η_ij^β (eq 12) and the initial τ_ij.
 
         Args:
             grid: the occupancy grid.
             goal: goal cell.
+            heuristic_weight: factors on η_j for this plan (default: the constructor's).
 
         Returns:
             ``(nbr, costs, etab, tau)`` with shapes (N, 8), (8,), (N, 8), (N, 8).
@@ -323,13 +324,14 @@ class AntColonyPlanner:
             eta = np.broadcast_to(1.0 / costs, nbr.shape)
         else:
             eta = 1.0 / (costs + d_j)
-        if self.heuristic_weight is not None:
+        weight = self.heuristic_weight if heuristic_weight is None else heuristic_weight
+        if weight is not None:
             require(
-                self.heuristic_weight.shape == grid.occupied.shape,
-                f"heuristic_weight has shape {self.heuristic_weight.shape}, the grid is "
+                weight.shape == grid.occupied.shape,
+                f"heuristic_weight has shape {weight.shape}, the grid is "
                 f"{grid.occupied.shape} (height, width)",
             )
-            eta = eta * self.heuristic_weight.ravel()[np.where(valid, nbr, 0)]
+            eta = eta * weight.ravel()[np.where(valid, nbr, 0)]
         etab = np.where(valid, eta ** p["beta"], 0.0)
         tau = np.full(nbr.shape, p["tau0"])
         if p["pheromone_init"] == "goal_directed":
@@ -338,7 +340,14 @@ class AntColonyPlanner:
         return nbr, costs, etab, tau
 
     def plan(
-        self, grid: OccupancyGrid, start: Cell, goal: Cell, rng: np.random.Generator
+        self,
+        grid: OccupancyGrid,
+        start: Cell,
+        goal: Cell,
+        rng: np.random.Generator,
+        *,
+        iterations: int | None = None,
+        heuristic_weight: NDArray[np.float64] | None = None,
     ) -> PlanResult:
         """Runs the colony.
 
@@ -347,6 +356,8 @@ class AntColonyPlanner:
             start: start cell (ix, iy).
             goal: goal cell (ix, iy).
             rng: the random generator (the same seed gives the same path).
+            iterations: this plan's K (default ``n_iterations``), e.g. a shorter replan.
+            heuristic_weight: this plan's factors on η_j (default: the constructor's).
 
         Returns:
             The best path found, with ``trace`` (best-so-far length per iteration, inf before
@@ -360,7 +371,10 @@ class AntColonyPlanner:
         t0 = time.perf_counter()
         start, goal = (int(start[0]), int(start[1])), (int(goal[0]), int(goal[1]))
         p = dict(self.params)
-        nbr, costs, etab, tau = self.edge_tables(grid, goal)
+        if iterations is not None:
+            require_int(iterations=iterations)
+            p["n_iterations"] = int(iterations)
+        nbr, costs, etab, tau = self.edge_tables(grid, goal, heuristic_weight)
         check_task(grid, start, goal, nbr)
         if p["max_steps"] is None:
             p["max_steps"] = 2 * int((~grid.occupied).sum())

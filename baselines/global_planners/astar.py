@@ -49,6 +49,9 @@ class AStarPlanner:
         start: Cell,
         goal: Cell,
         rng: np.random.Generator | None = None,
+        *,
+        iterations: int | None = None,
+        heuristic_weight: NDArray[np.float64] | None = None,
     ) -> PlanResult:
         """Plans the shortest path.
 
@@ -57,6 +60,8 @@ class AStarPlanner:
             start: start cell (ix, iy).
             goal: goal cell (ix, iy).
             rng: unused.
+            iterations: unused (A* is exact: one search).
+            heuristic_weight: unused (the octile heuristic keeps A* optimal).
 
         Returns:
             The plan; ``trace`` and ``mean_trace`` hold the single optimal length and

@@ -42,9 +42,21 @@ class GlobalPlanner(Protocol):
     """Plans a path on the static occupancy grid."""
 
     def plan(
-        self, grid: OccupancyGrid, start: Cell, goal: Cell, rng: np.random.Generator
+        self,
+        grid: OccupancyGrid,
+        start: Cell,
+        goal: Cell,
+        rng: np.random.Generator,
+        *,
+        iterations: int | None = None,
+        heuristic_weight: NDArray[np.float64] | None = None,
     ) -> PlanResult:
-        """Returns a path from ``start`` to ``goal`` (raises PlanningError if none exists)."""
+        """Returns a path from ``start`` to ``goal`` (raises PlanningError if none exists).
+
+        ``iterations`` overrides the iteration budget for this plan (a shorter replan);
+        ``heuristic_weight`` multiplies an ACO's η_j for this plan. A planner that has no use
+        for one says so in its docstring; the caller's planner object is never changed.
+        """
         ...
 
 

@@ -30,8 +30,9 @@ import time
 
 import numpy as np
 from numba import njit
+from numpy.typing import NDArray
 
-from acodwa_env.errors import PlanningError
+from acodwa_env.errors import ConfigError, PlanningError
 from acodwa_env.geometry import path_length
 from acodwa_env.grid import MOVES, Cell, OccupancyGrid
 from acodwa_env.metrics import convergence_iteration, grid_turns, stagnation_iteration
@@ -342,7 +343,14 @@ class GeneticPlanner:
         )  # fmt: skip
 
     def plan(
-        self, grid: OccupancyGrid, start: Cell, goal: Cell, rng: np.random.Generator
+        self,
+        grid: OccupancyGrid,
+        start: Cell,
+        goal: Cell,
+        rng: np.random.Generator,
+        *,
+        iterations: int | None = None,
+        heuristic_weight: NDArray[np.float64] | None = None,
     ) -> PlanResult:
         """Evolves a path.
 
@@ -351,6 +359,8 @@ class GeneticPlanner:
             start: start cell (ix, iy).
             goal: goal cell (ix, iy).
             rng: the random generator (the same seed gives the same path).
+            iterations: this plan's generations (default ``n_generations``).
+            heuristic_weight: not supported (the GA has no heuristic); must be None.
 
         Returns:
             The fittest path; ``trace`` is the best-so-far fitness L + w_T·T per generation,
@@ -366,7 +376,11 @@ class GeneticPlanner:
         nbr = grid.neighbour_table()
         check_task(grid, start, goal, nbr)
         costs = np.array([m[2] for m in MOVES]) * grid.resolution
-        k = int(p["n_generations"])
+        if heuristic_weight is not None:
+            raise ConfigError("the GA has no heuristic to weight; heuristic_weight is ACO's")
+        if iterations is not None:
+            require_int(iterations=iterations)
+        k = int(p["n_generations"] if iterations is None else iterations)
         trace, mean_trace = np.empty(k), np.empty(k)
         best = np.empty(3 * nbr.shape[0] + 3, dtype=np.int64)
         n = _ga_kernel(

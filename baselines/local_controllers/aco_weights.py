@@ -342,7 +342,7 @@ class GapPheromoneWeights:
             if self.hard_gap_filter:
                 cross = crossings(rollouts, gaps)
                 bad = np.array([not g.passable for g in gaps])
-                mask = ~(cross[:, bad].any(axis=1)) if bad.any() else None
+                mask = np.asarray(~cross[:, bad].any(axis=1)) if bad.any() else None
         lmn = blend_weights(zeta, self.w_open, self.w_caution)
         self._set_state(obstacles, gaps, zeta, lmn)
         return self._merge(weights, lmn), mask

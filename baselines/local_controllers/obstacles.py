@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -96,7 +97,7 @@ def camera_points(
 
 
 @njit(cache=True)
-def _march(values, ox, oy, res, x0, y0, angles, max_range):  # type: ignore[no-untyped-def]
+def _march(values, ox, oy, res, x0, y0, angles, max_range):
     """Sphere tracing of rays through the distance field (0 outside the map = a wall)."""
     out = np.full(angles.size, max_range)
     for i in range(angles.size):
@@ -287,7 +288,8 @@ class ObstacleSource:
         if mode not in OBSTACLE_SOURCES:
             raise ConfigError(f"obstacle_source must be one of {OBSTACLE_SOURCES}, got {mode!r}")
         self.mode, self.spacing = mode, spacing
-        self.tracker = ObstacleTracker(**(tracker or {})) if track else None
+        params: dict[str, Any] = dict(tracker or {})
+        self.tracker = ObstacleTracker(**params) if track else None
 
     def reset(self) -> None:
         """Clears the tracks."""

@@ -215,6 +215,7 @@ class PurePursuitTracker:
             The :class:`~baselines.local_controllers.dwa.Decision`; ``recovery`` is ``"stop"``
             when the time to collision is below ``ttc_stop``, ``"backoff"`` while backing off.
         """
+        recovery: str | None
         if self.phase is not None:
             u, w, recovery = self._back_off(pose, scan)
         else:
@@ -232,7 +233,7 @@ class PurePursuitTracker:
             self.blocked_time = self.blocked_time + self.dt if self.blocked else 0.0
             if self.recovery_after is not None and self.blocked_time >= self.recovery_after:
                 self._start_phase("turn", pose)
-        t = np.arange(1, 11) * self.dt
+        t = np.arange(1, 11, dtype=np.float64) * self.dt
         x, y, _ = rollout(pose, np.array([u]), np.array([w]), t)
         traj = np.vstack([[pose[0], pose[1]], np.stack([x[0], y[0]], axis=1)])
         self.last = Decision(u, w, traj, 1, 0 if self.blocked else 1, {}, {}, recovery)
