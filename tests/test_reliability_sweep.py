@@ -7,19 +7,17 @@ are in docs/reliability.md. These tests run the same code on a budget of a few s
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import os
 import shutil
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 import pytest
+from conftest import load_script
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
@@ -30,17 +28,8 @@ from acodwa_env.errors import ConfigError, TaskError
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def _load(name: str) -> ModuleType:
-    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod  # dataclasses resolve their module by name
-    spec.loader.exec_module(mod)
-    return mod
-
-
-stress = _load("stress_physics")
-kr = _load("kill_resume")
+stress = load_script("stress_physics")
+kr = load_script("kill_resume")
 
 
 # ----------------------------------------------------------------------------- physics
