@@ -336,8 +336,27 @@ class DynamicWindowController:
             speed_cap: speed the velocity term rewards at most (goal and corners ahead), m/s.
 
         Returns:
-            The :class:`Decision`.
+            The :class:`Decision`, with the predicted clearance of the chosen command.
         """
+        d = self._decide(pose, velocity, target, scan, goal, path, speed_cap)
+        if d.predicted_clearance is None:  # a recovery command: roll it out for the record
+            vel = scan.dynamic_velocities if self.predict_dynamic else None
+            r = self._evaluator()(pose, np.array([d.v]), np.array([d.w]), scan.dynamic_points, vel)
+            d.predicted_clearance = float(r.min_clearance[0])
+        self.last = d
+        return d
+
+    def _decide(
+        self,
+        pose: Sequence[float],
+        velocity: Sequence[float],
+        target: Sequence[float],
+        scan: Scan,
+        goal: Sequence[float] | None,
+        path: NDArray[np.float64] | None,
+        speed_cap: float | None,
+    ) -> Decision:
+        """The decision of :meth:`compute` (recovery decisions without a predicted clearance)."""
         v_c, w_c = float(velocity[0]), float(velocity[1])
         if self.dynamic_brake:
             brake = self.brake_speed(pose, scan)
@@ -401,7 +420,8 @@ class DynamicWindowController:
                 return escape
         traj = np.vstack([[r.start[0], r.start[1]], np.stack([r.x[best], r.y[best]], axis=1)])
         breakdown = {k: (float(scores[k][best]), float(norm[k][best])) for k in scores}
-        self.last = Decision(vb, wb, traj, len(r), n_ok, weights, breakdown)
+        clear = float(r.min_clearance[best])
+        self.last = Decision(vb, wb, traj, len(r), n_ok, weights, breakdown, None, clear)
         return self.last
 
     def _recover(
@@ -504,7 +524,8 @@ class DynamicWindowController:
             best = self._most_room(r, free, scan)
             vb, wb = float(r.v[best]), float(r.w[best])
             traj = np.vstack([[r.start[0], r.start[1]], np.stack([r.x[best], r.y[best]], axis=1)])
-            self.last = Decision(vb, wb, traj, len(r), n_ok, weights, {}, "yield")
+            clear = float(r.min_clearance[best])
+            self.last = Decision(vb, wb, traj, len(r), n_ok, weights, {}, "yield", clear)
             return self.last
         return self._in_place(pose, 0.0, r, n_ok, weights, "wait")
 

@@ -56,6 +56,9 @@ class Decision:
         breakdown: per critic, the chosen candidate's raw and normalised score.
         recovery: None, ``"brake"`` (U empty), ``"rotate"`` (stall escape) or ``"wait"`` (a
             turn in place would sweep into a dynamic obstacle, ``dynamic_ttc``).
+        predicted_clearance: the footprint clearance (m, floor plan and dynamic points) that the
+            controller predicted for the chosen command over its horizon (negative: contact
+            predicted), or None when the controller does not predict one (diagnostics).
     """
 
     v: float
@@ -66,6 +69,24 @@ class Decision:
     weights: dict[str, float]
     breakdown: dict[str, tuple[float, float]] = field(default_factory=dict)
     recovery: str | None = None
+    predicted_clearance: float | None = None
+
+    @property
+    def mode(self) -> str:
+        """The controller mode of this decision, for diagnostics.
+
+        ``"dwa"`` (the objective chose), ``"turn_in_place"`` (the objective chose u = 0),
+        ``"brake"`` (U = ∅, eq 17), ``"escape:<phase>"`` (the stall escape: ``rotate``,
+        ``yield``, ``wait``, ``force``), ``"stop"`` (the tracker's time-to-collision stop);
+        ``"track"`` for a decision of a controller without an admissible set (the tracker).
+        """
+        if self.recovery in ("brake", "stop"):
+            return self.recovery
+        if self.recovery is not None:
+            return f"escape:{self.recovery}"
+        if abs(self.v) < 0.02 and abs(self.w) > 0.05:
+            return "turn_in_place"
+        return "dwa" if self.n_candidates > 1 else "track"
 
 
 def normalise(
