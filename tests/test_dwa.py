@@ -12,10 +12,12 @@ from acodwa_env.grid import OccupancyGrid
 from acodwa_env.kinematics import unicycle_step
 from acodwa_env.layouts import Layout
 from acodwa_env.policy import EpisodeContext
+from baselines.local_controllers import kernels
 from baselines.local_controllers.critics import (
     CRITICS,
     CriticContext,
     Footprint,
+    field_at,
     footprint_clearance,
     make_critic,
     rectangle_point_distance,
@@ -164,7 +166,9 @@ def test_d_free_is_arc_length_to_contact():
     dwa.reset(ctx)
     v = np.array([1.0, 2.0])
     r = dwa.evaluate((5.0, 5.0, 0.0), v, np.zeros(2), scan_for(ctx, (5.0, 5.0, 0.0)))
-    assert r.d_free == pytest.approx([1.6, 1.6], abs=0.11)  # sampled every v * 0.1 m
+    # the last sample before the contact: never past it, at most one sample (v * 0.1 m) short
+    assert np.all(r.d_free <= 1.6 + 0.01)
+    assert np.all(r.d_free >= 1.6 - v * 0.1 - 0.01)
     assert dwa.admissible(r).tolist() == [True, False]
 
 
@@ -495,3 +499,106 @@ def test_dynamic_brake_caps_speed_before_an_obstacle_ahead():
     assert dec.v <= 1.9 + 1e-9  # braking from 2 m/s
     with pytest.raises(ConfigError):
         DynamicWindowController(dynamic_ttc=0.0)
+
+
+def test_decisions_report_their_mode_and_predicted_clearance():
+    """The diagnostics hook: every decision names its mode and the clearance it predicted."""
+    occ = np.zeros((10, 20), dtype=bool)
+    occ[:, 6] = True  # wall 0.65 m in front of the footprint
+    ctx = make_context(occ, start=(5.0, 5.0, 0.0))
+    dwa = DynamicWindowController()
+    dwa.reset(ctx)
+    pose = (5.0, 5.0, 0.0)
+    d = dwa.compute(pose, (0.0, 0.0), (5.0, 2.0), scan_for(ctx, pose))
+    assert d.mode in ("dwa", "turn_in_place") and d.predicted_clearance is not None
+    assert d.predicted_clearance > 0.0
+    d = dwa.compute(pose, (2.0, 0.0), (15.0, 5.0), scan_for(ctx, pose))
+    assert d.mode == "brake" and d.predicted_clearance < 0.0  # braking from 2 m/s: contact
+    assert dwa.last is d
+
+
+def _wall_beside(weights, floor):
+    """A shelf face 0.2 m beside the inflated footprint, the target beyond it (up and ahead)."""
+    occ = np.zeros((10, 20), dtype=bool)
+    occ[6, :] = True  # face at y = 6; the inflated top edge at y = 5.8
+    ctx = make_context(occ, start=(5.0, 5.5, 0.0))
+    dwa = DynamicWindowController(weights=weights, clearance_floor=floor)
+    dwa.reset(ctx)
+    pose = (5.0, 5.5, 0.0)
+    return dwa.compute(pose, (0.8, 0.0), (9.0, 6.6), scan_for(ctx, pose))
+
+
+def test_clearance_floor_cannot_be_traded_away_by_the_weights():
+    """Heading-only weights steer as close to the shelf as eq 15 allows; with the clearance
+    floor the chosen command keeps min(floor, clearance now) whatever the weights."""
+    for weights in ({"heading": 1.0}, {"heading": 0.25, "clearance": 0.60, "velocity": 0.15}):
+        d = _wall_beside(weights, 0.1)
+        assert d.recovery is None and d.predicted_clearance >= 0.1 - 1e-9
+    d = _wall_beside({"heading": 1.0}, 0.0)
+    assert d.predicted_clearance < 0.1  # without the floor the heading term trades it away
+    with pytest.raises(ConfigError, match="clearance_floor"):
+        DynamicWindowController(clearance_floor=-0.1)
+
+
+def _box_outline(x0, y0, x1, y1, step=0.01):
+    """Points every ``step`` on the outline of the box [x0, x1] x [y0, y1]."""
+    xs, ys = np.arange(x0, x1 + 1e-9, step), np.arange(y0, y1 + 1e-9, step)
+    return np.concatenate(
+        [np.stack([xs, np.full_like(xs, y0)], 1), np.stack([xs, np.full_like(xs, y1)], 1),
+         np.stack([np.full_like(ys, x0), ys], 1), np.stack([np.full_like(ys, x1), ys], 1)]
+    )  # fmt: skip
+
+
+def test_escape_never_sweeps_the_footprint_into_the_floor_plan():
+    """In front of a 1 m passage between two shelves (a one-cell kink), stalled robots at poses
+    where one or both turns in place would touch: every escape command (turn, forced turn,
+    yield) keeps the exact 0.7 x 0.5 m footprint off the shelves over its whole sweep, the
+    rotation's braking included (ideal drive, checked every 0.02 s)."""
+    res = 0.1
+    occ = np.zeros((100, 120), dtype=bool)
+    occ[60:70, :50] = True  # shelf x < 5, y in [6, 7]
+    occ[60:70, 60:] = True  # shelf x > 6: the passage is x in [5, 6]
+    grid = OccupancyGrid(occ, res)
+    layout = Layout("kink", grid, np.zeros((0, 2), dtype=np.int64))
+    shelves = np.concatenate([_box_outline(0.0, 6.0, 5.0, 7.0), _box_outline(6.0, 6.0, 12.0, 7.0)])
+    lim = RobotConfig().limits
+    modes = set()
+    for x0, th0 in [(4.6, 1.57), (6.4, 1.57), (4.9, 1.3), (6.1, 1.9), (4.75, 1.57)]:
+        pose = (x0, 5.57, th0)
+        ctx = EpisodeContext(
+            "robot_0", layout, pose, (5.5, 9.0), RobotConfig(), LidarConfig(n_rays=64),
+            ANGLES, 0.1, 0.3,
+        )  # fmt: skip
+        d = DynamicWindowController(field_resolution=0.05, stall_time=0.3, force_after=0)
+        d.reset(ctx)
+        x, y, th = pose
+        v = w = 0.0
+        for _ in range(80):
+            dec = d.compute((x, y, th), (v, w), (5.5, 7.5), scan_for(ctx, (x, y, th)))
+            modes.add(dec.mode)
+            v, w = lim.clamp_command(v, w, dec.v, dec.w, 0.1)
+            for k in range(1, 6):  # the executed step, sampled
+                p = [np.array(float(c)) for c in unicycle_step(x, y, th, v, w, 0.02 * k)]
+                gap = rectangle_point_distance(*p, shelves, 0.35, 0.25)
+                assert gap > 0.0, f"footprint touches a shelf at {p} ({dec.mode})"
+            x, y, th = (float(a) for a in unicycle_step(x, y, th, v, w, 0.1))
+    assert any(m.startswith("escape:") for m in modes)
+
+
+def test_field_is_read_bilinearly_and_both_backends_read_it_alike():
+    """Along a shelf face the signed field is linear in the distance: the bilinear read is exact
+    where the nearest sample was off by up to half a sample; kernel and reference agree."""
+    occ = np.zeros((10, 20), dtype=bool)
+    occ[:, 7] = True  # face at x = 7
+    field = static_distance_field(OccupancyGrid(occ), 0.05, signed=True)
+    d = np.array([0.013, 0.2, -0.02, 0.6])
+    x, y = 7.0 - d, np.full(4, 5.01)
+    assert field_at(field, x, y) == pytest.approx(d, abs=1e-6)
+    assert np.abs(field.query(x, y) - d).max() > 0.01  # nearest sample
+    rng = np.random.default_rng(0)
+    px, py = rng.uniform(-2.0, 23.0, 500), rng.uniform(-2.0, 13.0, 500)  # some outside
+    vals = kernels.as_float_field(field.values)
+    ox, oy, res = float(field.origin[0]), float(field.origin[1]), float(field.resolution)
+    pairs = zip(px.tolist(), py.tolist(), strict=True)
+    fast = [kernels._field(vals, ox, oy, res, a, b) for a, b in pairs]
+    assert np.asarray(fast) == pytest.approx(field_at(field, px, py), abs=1e-6)

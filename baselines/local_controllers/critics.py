@@ -27,6 +27,9 @@ from acodwa_env.geometry import wrap_angles
 from acodwa_env.grid import DistanceField
 from acodwa_env.kinematics import DriveLimits
 
+#: largest spacing of the footprint's edge probes against the floor plan, m
+PROBE_SPACING = 0.05
+
 
 @dataclass(frozen=True)
 class Footprint:
@@ -35,8 +38,10 @@ class Footprint:
     Against the static distance field the inflated rectangle is covered by ``n_circles`` circles
     of radius W/2 + inflation + 0.01 m on the body axis, the end ones touching the inflated ends
     (a "stadium": exact along the axis, 1 cm wide at the sides), plus point probes at the
-    corners and at ±W/4 of the inflated front and rear edges, where the stadium is too thin. A
-    shelf corner can still reach ~2.5 cm past the inflation between two probes unseen. Against
+    corners and every ``PROBE_SPACING`` (at most 5 cm) along the inflated front and rear edges,
+    where the stadium is too thin: with probes only at the corners and ±W/4 a convex shelf corner
+    between two probes reached 4 cm past the edge unseen, most of the inflation; at 5 cm
+    spacing at most ~2.5 cm. Against
     lidar points the exact rectangle distance is used. (A cover of equal circles that contains
     the corners bulges by 0.15 m or more beyond the ends, which puts a 0.7 m robot parked in a
     1 m cell "in contact".)
@@ -83,12 +88,36 @@ class Footprint:
 
     @property
     def corners(self) -> NDArray[np.float64]:
-        """Point probes on the inflated front and rear edges (corners and ±W/4), (8, 2)."""
+        """Point probes on the inflated front and rear edges, corners included, (2k, 2)."""
         hl, hw = self.half_length, self.half_width
-        ys = np.array([hw, 0.5 * hw, -0.5 * hw, -hw])
+        k = math.ceil(2.0 * hw / PROBE_SPACING - 1e-9) + 1
+        ys = np.linspace(hw, -hw, k)
         return np.concatenate(
-            [np.stack([np.full(4, hl), ys], axis=1), np.stack([np.full(4, -hl), ys], axis=1)]
+            [np.stack([np.full(k, hl), ys], axis=1), np.stack([np.full(k, -hl), ys], axis=1)]
         )
+
+
+def field_at(field: DistanceField, x: NDArray[np.float64], y: NDArray[np.float64]):
+    """Clearance at world points, bilinear between the field's sample centres (0 outside).
+
+    The nearest-sample value (:meth:`acodwa_env.grid.DistanceField.query`) is off by up to half
+    a sample (2.5 cm at 0.05 m) along a shelf face, half the footprint's inflation; between
+    sample centres the distance to a face is linear and the interpolation exact. This is the
+    readable reference of the numba kernel's ``_field``.
+    """
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    v = np.asarray(field.values, dtype=np.float64)
+    h, w = v.shape
+    ox, oy, res = float(field.origin[0]), float(field.origin[1]), float(field.resolution)
+    inside = (x >= ox) & (y >= oy) & (np.floor((x - ox) / res) < w) & (np.floor((y - oy) / res) < h)
+    fx, fy = (x - ox) / res - 0.5, (y - oy) / res - 0.5
+    ix, iy = np.floor(fx), np.floor(fy)
+    tx, ty = fx - ix, fy - iy
+    x0, x1 = np.clip(ix, 0, w - 1).astype(np.int64), np.clip(ix + 1, 0, w - 1).astype(np.int64)
+    y0, y1 = np.clip(iy, 0, h - 1).astype(np.int64), np.clip(iy + 1, 0, h - 1).astype(np.int64)
+    bottom = (1.0 - tx) * v[y0, x0] + tx * v[y0, x1]
+    top = (1.0 - tx) * v[y1, x0] + tx * v[y1, x1]
+    return np.where(inside, (1.0 - ty) * bottom + ty * top, 0.0)
 
 
 def rectangle_point_distance(
@@ -128,11 +157,13 @@ class Rollouts:
         clearance: (n, T) footprint clearance at each sample (negative = overlap), metres.
         min_clearance: (n,) minimum over the trajectory, metres.
         t_hit: (n,) first time the clearance is <= 0 (inf if never), s.
-        d_free: (n,) arc length travelled before the contact, metres (inf if none) (eq 15).
+        d_free: (n,) arc length travelled up to the last sample before the contact, metres
+            (inf if none) (eq 15).
         t_hit_dynamic: (n,) first time the clearance to the predicted *dynamic* points alone is
             a hit (inf if never; same "deeper than now" rule as ``t_hit``), or None.
         min_dynamic_clearance: (n,) minimum clearance to the predicted dynamic points (capped:
             exact below ~0.5 m), or None.
+        start_clearance: the footprint clearance at the start pose, m, or None.
     """
 
     v: NDArray[np.float64]
@@ -148,6 +179,7 @@ class Rollouts:
     d_free: NDArray[np.float64]
     t_hit_dynamic: NDArray[np.float64] | None = None
     min_dynamic_clearance: NDArray[np.float64] | None = None
+    start_clearance: float | None = None
 
     def __len__(self) -> int:
         return int(self.v.size)
@@ -223,12 +255,12 @@ def footprint_clearance(
     """
     off = footprint.offsets
     c, s = np.cos(theta)[..., None], np.sin(theta)[..., None]
-    circles = field.query(x[..., None] + off * c, y[..., None] + off * s).astype(np.float64)
+    circles = field_at(field, x[..., None] + off * c, y[..., None] + off * s)
     clear = circles.min(axis=-1) - footprint.radius
     k = footprint.corners
     kx = x[..., None] + k[:, 0] * c - k[:, 1] * s
     ky = y[..., None] + k[:, 0] * s + k[:, 1] * c
-    clear = np.minimum(clear, field.query(kx, ky).min(axis=-1))
+    clear = np.minimum(clear, field_at(field, kx, ky).min(axis=-1))
     if dynamic_points.size:
         d = dynamic_clearance(
             x, y, theta, footprint, dynamic_points, dynamic_inflation,

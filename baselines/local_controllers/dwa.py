@@ -32,7 +32,13 @@ from numpy.typing import NDArray
 from acodwa_env.errors import ConfigError
 from acodwa_env.kinematics import DriveLimits
 from acodwa_env.policy import EpisodeContext
-from baselines.local_controllers.critics import CriticContext, Footprint, Rollouts, make_critic
+from baselines.local_controllers.critics import (
+    CriticContext,
+    Footprint,
+    Rollouts,
+    field_at,
+    make_critic,
+)
 from baselines.local_controllers.objective import (
     NOMINAL_WEIGHTS,
     Decision,
@@ -40,7 +46,13 @@ from baselines.local_controllers.objective import (
     normalise,
     smooth,
 )
-from baselines.local_controllers.rollouts import BACKENDS, RolloutEvaluator, rollout
+from baselines.local_controllers.rollouts import (
+    BACKENDS,
+    CONTACT_GUARD,
+    RolloutEvaluator,
+    last_free_time,
+    rollout,
+)
 from baselines.local_controllers.scan import Scan, static_distance_field
 
 MIN_SPAN: dict[str, float] = {"heading": 0.3, "clearance": 0.3}
@@ -67,6 +79,11 @@ class DynamicWindowController:
             one-shot guarantee: a sample step of 0.12 m at speed, the 0.05 m field and the real
             drive's small deviations make a candidate that was just admissible inadmissible
             one step later, and braking then ends at a shelf corner.
+        clearance_floor: a clearance (m, beyond the inflation) that the objective cannot trade
+            away: when U holds candidates whose predicted clearance stays at least
+            min(``clearance_floor``, the clearance now), U is restricted to them (and to the
+            turns in place, u = 0, which eq 15's angular condition governs), before the weights
+            (fixed or adapted by the gap pheromone) rank what is left. 0: off.
         stall_time: seconds of stall (U empty or standing still) before rotating in place.
         turn_done: a stall turn ends when the target is this close to the heading, rad.
         turn_check: a stall turn must be clear over this many radians ahead, rad.
@@ -117,6 +134,7 @@ class DynamicWindowController:
         c_max: float = 1.5,
         angular_admissibility: bool = True,
         prefer_collision_free: bool = True,
+        clearance_floor: float = 0.0,
         reaction: bool = True,
         stall_time: float = 2.0,
         turn_done: float = 0.35,
@@ -166,6 +184,9 @@ class DynamicWindowController:
         self.c_max = c_max
         self.angular_admissibility = angular_admissibility
         self.prefer_collision_free = prefer_collision_free
+        if not (clearance_floor >= 0 and math.isfinite(clearance_floor)):
+            raise ConfigError(f"clearance_floor must be a finite value >= 0, got {clearance_floor}")
+        self.clearance_floor = float(clearance_floor)
         self.reaction = reaction
         self.stall_time = stall_time
         if turn_done <= 0 or turn_check <= 0:
@@ -190,6 +211,7 @@ class DynamicWindowController:
         self.backend, self.hard_speed_cap = backend, hard_speed_cap
         self.min_span = dict(MIN_SPAN if min_span is None else min_span)
         self.evaluator: RolloutEvaluator | None = None
+        self._body: RolloutEvaluator | None = None
         self.heading_margin = heading_margin
         self.lookahead = lookahead
         self.heading_carrot = heading_carrot
@@ -214,7 +236,10 @@ class DynamicWindowController:
         self.footprint = Footprint(
             context.robot.length, context.robot.width, self.inflation, self.n_circles
         )
-        self.field = static_distance_field(context.layout.grid, self.field_resolution)
+        self.field = static_distance_field(
+            context.layout.grid, self.field_resolution, signed=True
+        )  # signed: a footprint probe inside a shelf measures its depth (the "deeper" rule)
+        self.evaluator = self._body = None  # rebuilt for this footprint and floor plan
         self._stall = 0.0
         self._mode: str | None = None  # stall escape: None, "turn", "yield", "stand", "force"
         self._turn = self._esc_time = 0.0
@@ -262,6 +287,14 @@ class DynamicWindowController:
             )  # fmt: skip
         return self.evaluator
 
+    def _body_evaluator(self) -> RolloutEvaluator:
+        """A rollout evaluator of the body itself (footprint without inflation, floor plan)."""
+        fp = self.footprint
+        if self._body is None or self._body.field is not self.field:
+            body = Footprint(fp.length, fp.width, 0.0, fp.n_circles)
+            self._body = RolloutEvaluator(body, self.field, self.t, backend=self.backend)
+        return self._body
+
     def _static(
         self, pose: Sequence[float], v: NDArray[np.float64], w: NDArray[np.float64]
     ) -> Rollouts:
@@ -274,17 +307,41 @@ class DynamicWindowController:
         u ≤ √(2·a_brake·d_free) lets a slow candidate creep into an obstacle: at 0.1 m/s a contact
         0.01 m ahead still passes. The next decision (and so the first braking command) comes one
         control period later, so the check is u·Δt + u²/(2·a_brake) ≤ d_free, i.e.
-        u ≤ √(2·a_brake·(d_free − u·Δt)); optionally |ω| ≤ √(2·α·φ_free).
+        u ≤ √(2·a_brake·(d_free − u·Δt)); optionally the same for the rotation,
+        |ω|·Δt + ω²/(2·α) ≤ φ_free (|ω| ≤ √(2·α·φ_free) without the reaction period). d_free and
+        φ_free = |ω|·t_free run to the last rollout sample before the contact
+        (:class:`~baselines.local_controllers.rollouts.RolloutEvaluator`).
         """
-        u = np.abs(r.v)
+        u, w = np.abs(r.v), np.abs(r.w)
         reaction = self.dt if self.reaction else 0.0
         reach = u * reaction + u * u / (2.0 * self.limits.a_brake)
         ok = (reach <= r.d_free + 1e-9) | ~np.isfinite(r.d_free)
         if self.angular_admissibility:
-            finite = np.isfinite(r.t_hit)
-            phi_free = np.where(finite, np.abs(r.w) * np.where(finite, r.t_hit, 0.0), np.inf)
-            ok &= np.abs(r.w) <= np.sqrt(2.0 * self.limits.alpha * phi_free) + 1e-9
+            t_free = last_free_time(r.t_hit, r.t)
+            hit = np.isfinite(t_free)
+            phi_free = w * np.where(hit, t_free, 0.0)
+            turn = w * reaction + w * w / (2.0 * self.limits.alpha)
+            ok &= (turn <= phi_free + 1e-9) | ~hit
         return ok
+
+    def _keeps_turn_room(self, pose: Sequence[float], r: Rollouts) -> NDArray[np.bool_]:
+        """Candidates that stop (after eq 15's reaction and braking) where the body can turn.
+
+        A 0.7 x 0.5 m box turning in place sweeps its corners out to its half diagonal; a robot
+        whose centre comes closer than that to a shelf cannot turn without touching and, with
+        v_min = 0, cannot back out either (a front against a shelf kink). Every pose up to the
+        candidate's braking stop must keep the centre at least min(half diagonal +
+        ``CONTACT_GUARD`` + 0.02 m, its distance now) from the floor plan.
+        """
+        fp = self.footprint
+        room = math.hypot(0.5 * fp.length, 0.5 * fp.width) + CONTACT_GUARD + 0.02
+        now = float(field_at(self.field, np.array(pose[0]), np.array(pose[1])))
+        u = np.abs(r.v)
+        stop = u * self.dt + u * u / (2.0 * self.limits.a_brake)  # arc length to the stop
+        upto = r.t[None, :] * u[:, None] <= stop[:, None] + u[:, None] * (r.t[0] + 1e-9)
+        centre = field_at(self.field, r.x, r.y)
+        worst = np.where(upto, centre, np.inf).min(axis=1)
+        return worst >= min(room, now) - 1e-3
 
     def brake_speed(self, pose: Sequence[float], scan: Scan) -> float:
         """Highest speed that still stops short of the dynamic obstacles ahead (``dynamic_brake``).
@@ -385,6 +442,14 @@ class DynamicWindowController:
             free = ok & ~np.isfinite(r.t_hit)
             if free.any():
                 ok = free
+        if self.clearance_floor > 0 and r.start_clearance is not None:
+            floor = min(self.clearance_floor, r.start_clearance)
+            # turns in place are left to eq 15's angular condition: turning a 0.7 x 0.5 m box in
+            # a 2 m aisle sweeps its inflated corners to the shelf faces
+            roomy = ok & ((r.min_clearance >= floor - 1e-9) | (np.abs(r.v) < 0.02))
+            roomy &= self._keeps_turn_room(pose, r)
+            if roomy.any():
+                ok = roomy
         if self.hard_speed_cap and speed_cap is not None:  # a limit, not only a soft term
             capped = ok & (v <= max(float(speed_cap), float(v.min())) + 1e-9)
             if capped.any():
@@ -476,8 +541,12 @@ class DynamicWindowController:
         or stands (``"stand"``: it waits). Two robots nose to nose cannot back out (v_min = 0):
         the draw breaks the symmetry that leaves both waiting or both turning. Each phase lasts
         at most ``2·stall_time``. After ``force_after`` escapes within 0.5 m of where the first
-        began, the robot turns in place the way that touches later (``"force"``), accepting a
-        contact at turning speed rather than a standoff that never ends.
+        began, the robot turns in place the way that touches a dynamic obstacle later
+        (``"force"``), accepting a contact with a robot at turning speed rather than a standoff
+        that never ends; a forced turn is still checked against the floor plan over its whole
+        sweep, with the body itself (it may use up the inflation, as a robot spawned or pushed
+        into a tight spot must to turn at all, and stands when both ways would touch a shelf),
+        and ends, as a ``"turn"`` does, when the robot faces the target.
         """
         bearing = math.remainder(
             math.atan2(target[1] - pose[1], target[0] - pose[0]) - pose[2], 2 * math.pi
@@ -490,7 +559,7 @@ class DynamicWindowController:
             self._esc_count += 1
         self._esc_time += self.dt
         if self._esc_time > 2 * self.stall_time or (
-            self._mode == "turn" and self._turn != 0.0 and abs(bearing) < self.turn_done
+            self._mode in ("turn", "force") and self._turn != 0.0 and abs(bearing) < self.turn_done
         ):
             self._mode, self._stall = None, 0.0
             return None
@@ -511,14 +580,20 @@ class DynamicWindowController:
             else:
                 self._mode = "yield" if self.rng.random() < self.yield_probability else "stand"
             self._esc_time = self.dt
-        if self._mode == "force":  # the last resort: turn the way that touches later
-            if self._turn == 0.0:
-                spins = np.array([rate, -rate])
-                spin = self._static(pose, np.zeros(2), spins) if scan is None else (
-                    self.evaluate(pose, np.zeros(2), spins, scan)
-                )  # fmt: skip
-                self._turn = 1.0 if spin.t_hit[0] >= spin.t_hit[1] else -1.0
-            return self._in_place(pose, self._turn * rate, r, n_ok, weights, "force")
+        if self._mode == "force":  # the last resort: turn the way a dynamic obstacle is hit later
+            spins = np.array([rate, -rate])
+            room = self._turn_clear(pose, spins, None, body=True)  # never into the floor plan
+            if self._turn != 0.0:
+                room &= np.sign(spins) == self._turn
+            if room.any():
+                if self._turn == 0.0:
+                    later = np.zeros(2) if scan is None else (
+                        self.evaluate(pose, np.zeros(2), spins, scan).t_hit
+                    )  # fmt: skip
+                    later = np.where(room, later, -np.inf)
+                    self._turn = 1.0 if later[0] >= later[1] else -1.0
+                return self._in_place(pose, self._turn * rate, r, n_ok, weights, "force")
+            self._mode = "stand"  # boxed in by the floor plan: no turn without a contact
         free = self._yield_set(pose, r, scan) if self._mode == "yield" else None
         if free is not None and free.any():
             best = self._most_room(r, free, scan)
@@ -551,13 +626,33 @@ class DynamicWindowController:
         return bool((np.einsum("ij,ij->i", d, d) < radius * radius).any())
 
     def _turn_clear(
-        self, pose: Sequence[float], spins: NDArray[np.float64], scan: Scan | None
+        self,
+        pose: Sequence[float],
+        spins: NDArray[np.float64],
+        scan: Scan | None,
+        *,
+        body: bool = False,
     ) -> NDArray[np.bool_]:
-        """Which turns in place (v = 0, ω = ``spins``) are clear over the next ``turn_check``."""
+        """Which turns in place (v = 0, ω = ``spins``) are clear over the next ``turn_check``.
+
+        The check covers ``turn_check`` radians plus the turn that stopping takes (one control
+        period of reaction and |ω|²/(2·α)): the whole sweep of the manoeuvre, against the floor
+        plan and (with ``scan`` and ``dynamic_ttc``) the dynamic points. ``body``: against the
+        floor plan only the body itself counts (the un-inflated footprint must stay
+        ``CONTACT_GUARD`` clear, or get no closer than now when it is not), the last resort of
+        a robot that cannot turn within its margin.
+        """
         rate = max(float(np.abs(spins).max()), 1e-6)
-        horizon = min(float(self.t[-1]), self.turn_check / rate)
-        alone = self._static(pose, np.zeros(spins.size), spins)
-        clear = ~(alone.t_hit <= horizon)
+        stop = rate * self.dt + rate * rate / (2.0 * self.limits.alpha)
+        horizon = min(float(self.t[-1]), (self.turn_check + stop) / rate)
+        if body:  # the un-inflated footprint, CONTACT_GUARD short of touching (or no deeper)
+            alone = self._body_evaluator()(pose, np.zeros(spins.size), spins, np.zeros((0, 2)))
+            c0 = float(alone.start_clearance)  # type: ignore[arg-type]
+            worst = alone.clearance[:, self.t <= horizon + 1e-9].min(axis=1)
+            clear = worst > min(CONTACT_GUARD, c0 - 1e-3)
+        else:
+            alone = self._static(pose, np.zeros(spins.size), spins)
+            clear = ~(alone.t_hit <= horizon)
         if self.dynamic_ttc is not None and scan is not None and len(scan.dynamic_points):
             spin = self.evaluate(pose, np.zeros(spins.size), spins, scan)
             clear &= ~(spin.t_hit_dynamic < min(self.dynamic_ttc, horizon))

@@ -28,11 +28,19 @@ DYN_EXACT = 0.5
 
 @njit(cache=True, inline="always")
 def _field(values, ox, oy, res, x, y):  # type: ignore[no-untyped-def]
-    ix = math.floor((x - ox) / res)
-    iy = math.floor((y - oy) / res)
-    if ix < 0 or iy < 0 or ix >= values.shape[1] or iy >= values.shape[0]:
+    # bilinear between sample centres (as critics.field_at); 0 outside the field
+    h, w = values.shape
+    if x < ox or y < oy or math.floor((x - ox) / res) >= w or math.floor((y - oy) / res) >= h:
         return 0.0
-    return float(values[iy, ix])
+    fx = (x - ox) / res - 0.5
+    fy = (y - oy) / res - 0.5
+    ix, iy = math.floor(fx), math.floor(fy)
+    tx, ty = fx - ix, fy - iy
+    x0, x1 = min(max(ix, 0), w - 1), min(max(ix + 1, 0), w - 1)
+    y0, y1 = min(max(iy, 0), h - 1), min(max(iy + 1, 0), h - 1)
+    bottom = (1.0 - tx) * float(values[y0, x0]) + tx * float(values[y0, x1])
+    top = (1.0 - tx) * float(values[y1, x0]) + tx * float(values[y1, x1])
+    return (1.0 - ty) * bottom + ty * top
 
 
 @njit(cache=True)

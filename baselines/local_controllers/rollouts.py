@@ -31,6 +31,8 @@ from baselines.local_controllers.critics import (
 )
 
 BACKENDS = ("numba", "numpy")
+#: a robot inside its margin may go no deeper than this short of the body itself, m
+CONTACT_GUARD = 0.005
 
 
 def rollout(
@@ -48,6 +50,18 @@ def rollout(
         x, y, theta arrays of shape (n, T).
     """
     return unicycle_step(pose[0], pose[1], pose[2], v[:, None], w[:, None], t[None, :])
+
+
+def last_free_time(t_hit: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Time of the last rollout sample before each contact (0 before the first; inf if none).
+
+    The contact lies somewhere between that sample and the hit sample ``t_hit``: measuring the
+    free distance of eq (15) to the hit sample would overestimate it by up to u·Δt_sample
+    (0.2 m at 2 m/s with 0.1 s samples).
+    """
+    prev = np.concatenate([[0.0], t[:-1]])
+    hit = np.isfinite(t_hit)
+    return np.where(hit, np.interp(np.where(hit, t_hit, 0.0), t, prev), np.inf)
 
 
 class RolloutEvaluator:
@@ -129,18 +143,27 @@ class RolloutEvaluator:
                     self.dynamic_inflation, times=np.zeros(1), **kw,
                 )[0]
             )  # fmt: skip
-        t_hit = self._first_hit(clear, c0)
-        d_free = np.where(np.isfinite(t_hit), np.abs(v) * np.where(np.isfinite(t_hit), t_hit, 0.0),
+        t_hit = self._first_hit(clear, c0, fp.inflation)
+        t_free = last_free_time(t_hit, self.t)
+        d_free = np.where(np.isfinite(t_hit), np.abs(v) * np.where(np.isfinite(t_hit), t_free, 0.0),
                           np.inf)  # fmt: skip
-        t_dyn = self._first_hit(cdyn, c0d)
+        t_dyn = self._first_hit(cdyn, c0d, self.dynamic_inflation)
         return Rollouts(v, w, self.t, x, y, th, (x0, y0, th0), clear, clear.min(axis=1), t_hit,
-                        d_free, t_dyn, cdyn.min(axis=1))  # fmt: skip
+                        d_free, t_dyn, cdyn.min(axis=1), float(c0))  # fmt: skip
 
-    def _first_hit(self, clear: NDArray[np.float64], c0: float) -> NDArray[np.float64]:
+    def _first_hit(
+        self, clear: NDArray[np.float64], c0: float, margin: float
+    ) -> NDArray[np.float64]:
         """First sample time where ``clear`` is a hit, inf if none.
 
-        A hit is clearance <= 0, or deeper than ``c0`` when the start is already in contact.
+        A hit is clearance <= 0. A robot already inside its margin (pushed, or a worker walked
+        into it) hits only by going deeper than now (1 cm tolerance), and never deeper than
+        ``CONTACT_GUARD`` short of the body itself (``margin`` = the inflation), so that
+        decision after decision cannot creep into a shelf 1 cm at a time; once it is that
+        close, any deeper than now (1 mm) is a hit, and motions that free it stay admissible.
         """
-        hit = clear <= min(0.0, c0 - 0.01)
+        touch = -margin + CONTACT_GUARD
+        thr = 0.0 if c0 > 0.0 else (max(c0 - 0.01, touch) if c0 > touch else c0 - 1e-3)
+        hit = clear <= thr
         any_hit = hit.any(axis=1)
         return np.where(any_hit, self.t[np.argmax(hit, axis=1)], np.inf)

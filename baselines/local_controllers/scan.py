@@ -30,7 +30,7 @@ from acodwa_env.errors import ConfigError
 from acodwa_env.geometry import wrap_angles
 from acodwa_env.grid import DistanceField, OccupancyGrid
 
-_FIELD_CACHE: weakref.WeakKeyDictionary[OccupancyGrid, dict[float, DistanceField]] = (
+_FIELD_CACHE: weakref.WeakKeyDictionary[OccupancyGrid, dict[tuple[float, bool], DistanceField]] = (
     weakref.WeakKeyDictionary()
 )
 _LABEL_CACHE: weakref.WeakKeyDictionary[OccupancyGrid, NDArray[np.int32]] = (
@@ -38,7 +38,9 @@ _LABEL_CACHE: weakref.WeakKeyDictionary[OccupancyGrid, NDArray[np.int32]] = (
 )
 
 
-def static_distance_field(grid: OccupancyGrid, resolution: float = 0.05) -> DistanceField:
+def static_distance_field(
+    grid: OccupancyGrid, resolution: float = 0.05, *, signed: bool = False
+) -> DistanceField:
     """The floor plan's clearance field, built once per grid object and then reused.
 
     Several robots of one episode share the layout; the cache is keyed weakly by the grid object,
@@ -47,14 +49,19 @@ def static_distance_field(grid: OccupancyGrid, resolution: float = 0.05) -> Dist
     Args:
         grid: the static occupancy grid.
         resolution: field sample spacing in metres.
+        signed: the signed field (minus the depth inside shelves, a 1 m wall band around the
+            map; :meth:`acodwa_env.grid.OccupancyGrid.signed_distance_field`), in which a
+            footprint probe inside a shelf measures how deep it is instead of reading 0.
 
     Returns:
         The cached :class:`acodwa_env.grid.DistanceField`.
     """
     per_grid = _FIELD_CACHE.setdefault(grid, {})
-    if resolution not in per_grid:
-        per_grid[resolution] = grid.distance_field(resolution)
-    return per_grid[resolution]
+    key = (resolution, signed)
+    if key not in per_grid:
+        build = grid.signed_distance_field if signed else grid.distance_field
+        per_grid[key] = build(resolution)
+    return per_grid[key]
 
 
 def shelf_block_labels(grid: OccupancyGrid) -> NDArray[np.int32]:

@@ -9,7 +9,8 @@ local_controller:
   params: {n_v: 9, n_w: 21, horizon: 2.0, rollout_dt: 0.1,
            weights: {heading: 0.45, clearance: 0.30, velocity: 0.25}, normalisation: minmax,
            dynamic_inflation: 0.1, inflation_rate: 0.05,
-           dynamic_ttc: 1.5, dynamic_brake: true}  # no approach to dynamic obstacles, see docs
+           dynamic_ttc: 1.5, dynamic_brake: true,  # no approach to dynamic obstacles, see docs
+           clearance_floor: 0.1}  # clearance no weight can trade away, m
 weights: null
 navigation:
   lookahead: 1.5
