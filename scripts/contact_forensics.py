@@ -90,6 +90,7 @@ def agent_seed(seed: int, k: int) -> int:
 def classify(ev: dict[str, Any]) -> str:
     """The cause of one contact event, from its context (first rule that applies).
 
+    - ``start_in_contact``: the task sampler placed the robot touching a shelf (step 0);
     - ``pushed``: another body moved into a standing robot (robot or worker events), or a robot
       standing in contact with a robot/worker was pushed into a shelf;
     - ``escape:<phase>``: the stall escape commanded the motion (rotate, yield, wait, force);
@@ -103,6 +104,8 @@ def classify(ev: dict[str, Any]) -> str:
       model or the rollout sampling missed the contact.
     """
     standing = abs(ev["measured"][0]) < STANDING[0] and abs(ev["measured"][1]) < STANDING[1]
+    if ev["step"] == 0 and ev.get("true_clearance_before", 1.0) <= 0.0:
+        return "start_in_contact"
     if ev["kind"] != "static" and ev["mover"] == "other":
         return "pushed"
     if ev["kind"] == "static" and ev["touching_dynamic"] and standing:
@@ -245,15 +248,20 @@ def table(results: list[dict[str, Any]], policies: list[str]) -> str:
         "robot-robot per robot | worker per robot |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for p in policies:
-        rs = [r for r in results if r["policy"] == p]
+    groups = [(p, None) for p in policies]
+    layouts = sorted({r["layout"] for r in results})
+    if len(layouts) > 1:
+        groups += [(p, lay) for p in policies for lay in layouts]
+    for p, lay in groups:
+        rs = [r for r in results if r["policy"] == p and lay in (None, r["layout"])]
         robots = sum(r["robots"] for r in rs)
         ev = Counter()
         for r in rs:
             ev.update(r["counts"])
         succ = sum(r["success"] * r["robots"] for r in rs) / max(robots, 1)
         lines.append(
-            f"| {p} | {len(rs)} | {robots} | {succ:.2f} | {sum(r['tasks'] for r in rs)} | "
+            f"| {p if lay is None else p + ' / ' + lay} | {len(rs)} | {robots} | {succ:.2f} | "
+            f"{sum(r['tasks'] for r in rs)} | "
             f"{ev['static'] / robots:.3f} | {ev['robot'] / robots:.3f} | "
             f"{ev['obstacle'] / robots:.3f} |"
         )
@@ -283,8 +291,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--events", action="store_true", help="print every event")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="policy override (dotted key, YAML value)")  # fmt: skip
+    ap.add_argument("--load", default=None, help="reclassify and print a --json file instead")
     args = ap.parse_args(argv)
     policies = args.policies.split(",")
+    if args.load:
+        results = json.loads(Path(args.load).read_text())
+        for r in results:
+            for e in r["events"]:
+                e["cause"] = classify(e)
+        print(table(results, [p for p in policies if any(r["policy"] == p for r in results)]))
+        return 0
     over = {k: yaml.safe_load(v) for k, v in (kv.split("=", 1) for kv in args.set)}
     jobs = [
         (p, lay, args.scenario, s, args.steps, args.robots, args.workers, args.min_distance, over)
