@@ -324,24 +324,31 @@ class DynamicWindowController:
             ok &= (turn <= phi_free + 1e-9) | ~hit
         return ok
 
-    def _keeps_turn_room(self, pose: Sequence[float], r: Rollouts) -> NDArray[np.bool_]:
+    def _stop_sample(self, r: Rollouts) -> NDArray[np.int64]:
+        """Per candidate, the first rollout sample at or past its braking stop (eq 15 reach)."""
+        u = np.abs(r.v)
+        stop = u * self.dt + u * u / (2.0 * self.limits.a_brake)  # arc length to the stop
+        k = (r.t[None, :] * u[:, None] < stop[:, None] - 1e-9).sum(axis=1)
+        return np.minimum(k, r.t.size - 1)
+
+    def _keeps_turn_room(
+        self, pose: Sequence[float], r: Rollouts, k: NDArray[np.int64]
+    ) -> NDArray[np.bool_]:
         """Candidates that stop (after eq 15's reaction and braking) where the body can turn.
 
         A 0.7 x 0.5 m box turning in place sweeps its corners out to its half diagonal; a robot
         whose centre comes closer than that to a shelf cannot turn without touching and, with
-        v_min = 0, cannot back out either (a front against a shelf kink). Every pose up to the
-        candidate's braking stop must keep the centre at least min(half diagonal +
-        ``CONTACT_GUARD`` + 0.02 m, its distance now) from the floor plan.
+        v_min = 0, cannot back out either (a front against a shelf kink). The candidate's braking
+        stop (the first rollout sample at or past it) must keep the centre at least
+        min(half diagonal + ``CONTACT_GUARD`` + 0.02 m, its distance now) from the floor plan;
+        passing closer on the way (a corner) is left to the clearance checks.
         """
         fp = self.footprint
         room = math.hypot(0.5 * fp.length, 0.5 * fp.width) + CONTACT_GUARD + 0.02
         now = float(field_at(self.field, np.array(pose[0]), np.array(pose[1])))
-        u = np.abs(r.v)
-        stop = u * self.dt + u * u / (2.0 * self.limits.a_brake)  # arc length to the stop
-        upto = r.t[None, :] * u[:, None] <= stop[:, None] + u[:, None] * (r.t[0] + 1e-9)
-        centre = field_at(self.field, r.x, r.y)
-        worst = np.where(upto, centre, np.inf).min(axis=1)
-        return worst >= min(room, now) - 1e-3
+        rows = np.arange(len(r))
+        at_stop = field_at(self.field, r.x[rows, k], r.y[rows, k])
+        return at_stop >= min(room, now) - 1e-3
 
     def brake_speed(self, pose: Sequence[float], scan: Scan) -> float:
         """Highest speed that still stops short of the dynamic obstacles ahead (``dynamic_brake``).
@@ -447,7 +454,7 @@ class DynamicWindowController:
             # turns in place are left to eq 15's angular condition: turning a 0.7 x 0.5 m box in
             # a 2 m aisle sweeps its inflated corners to the shelf faces
             roomy = ok & ((r.min_clearance >= floor - 1e-9) | (np.abs(r.v) < 0.02))
-            roomy &= self._keeps_turn_room(pose, r)
+            roomy &= self._keeps_turn_room(pose, r, self._stop_sample(r))
             if roomy.any():
                 ok = roomy
         if self.hard_speed_cap and speed_cap is not None:  # a limit, not only a soft term

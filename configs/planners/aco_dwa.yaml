@@ -21,7 +21,7 @@ local_controller:
     inflation_rate: 0.05     # + this per second of prediction (tracked velocities)
     dynamic_ttc: 1.5         # no candidate may reach a dynamic obstacle's margin within 1.5 s
     dynamic_brake: true      # speed cap: stop short of dynamic obstacles in the corridor ahead
-    clearance_floor: 0.1     # clearance no weight can trade away (U keeps >= min(0.1, now)), m
+    clearance_floor: 0.02    # clearance no weight can trade away (U keeps >= min(0.02, now)) + turn room, m
 weights:
   name: aco_gap
   params: {k_th: 3, sigma: 0.3, a: 0.6, b: 0.4, rho_g: 0.2, tau0_g: 0.5, eps: 0.1,

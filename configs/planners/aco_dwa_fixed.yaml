@@ -10,7 +10,7 @@ local_controller:
            weights: {heading: 0.45, clearance: 0.30, velocity: 0.25}, normalisation: minmax,
            dynamic_inflation: 0.1, inflation_rate: 0.05,
            dynamic_ttc: 1.5, dynamic_brake: true,  # no approach to dynamic obstacles, see docs
-           clearance_floor: 0.1}  # clearance no weight can trade away, m
+           clearance_floor: 0.02}  # clearance no weight can trade away + turn room, m
 weights: null
 navigation:
   lookahead: 1.5
