@@ -23,7 +23,7 @@ _W_EPS = 1e-6
 
 
 def unicycle_step(
-    x: ArrayLike, y: ArrayLike, theta: ArrayLike, v: ArrayLike, w: ArrayLike, dt: float
+    x: ArrayLike, y: ArrayLike, theta: ArrayLike, v: ArrayLike, w: ArrayLike, dt: ArrayLike
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Advances unicycle poses by one exact arc of constant (v, w) over ``dt`` seconds.
 
@@ -36,7 +36,7 @@ def unicycle_step(
         theta: heading(s) in radians, counter-clockwise from +x.
         v: linear velocity (m/s).
         w: angular velocity (rad/s).
-        dt: duration in seconds.
+        dt: duration(s) in seconds (broadcast with the others: times of a rollout).
 
     Returns:
         The new (x, y, theta); theta is not wrapped.
@@ -46,6 +46,7 @@ def unicycle_step(
     theta = np.asarray(theta, dtype=np.float64)
     v = np.asarray(v, dtype=np.float64)
     w = np.asarray(w, dtype=np.float64)
+    dt = np.asarray(dt, dtype=np.float64)
     theta_new = theta + w * dt
     straight = np.abs(w) < _W_EPS
     w_safe = np.where(straight, 1.0, w)

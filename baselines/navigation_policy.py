@@ -53,8 +53,8 @@ from baselines.local_controllers.traffic import TrafficRules
 class LocalController(Protocol):
     """A local controller: the DWA or the pure-pursuit tracker."""
 
-    def reset(self, context: EpisodeContext) -> None:
-        """Takes the robot model and floor plan of a new episode."""
+    def reset(self, context: EpisodeContext, *, rng: np.random.Generator | None = None) -> None:
+        """Takes the robot model, the floor plan and a random stream for a new episode."""
         ...
 
     def compute(
@@ -280,9 +280,8 @@ class NavigationPolicy:
             self._heuristic_weight = gap_heuristic_weight(
                 self.grid, self.gap_kappa, self.gap_radius
             )
-        self.local.reset(context)
-        if hasattr(self.local, "rng"):  # the DWA's stall escape draws who yields
-            self.local.rng = np.random.default_rng(_local_seed(seed, context.agent))
+        # the DWA's stall escape draws who yields in a standoff from this stream
+        self.local.reset(context, rng=np.random.default_rng(_local_seed(seed, context.agent)))
         self.source.reset()
         self.goal = np.asarray(context.goal, dtype=np.float64)
         self.plans: list[dict[str, Any]] = []

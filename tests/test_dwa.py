@@ -418,7 +418,7 @@ def test_stall_turn_beside_a_shelf_corner_turns_the_free_way_until_it_faces_the_
     pose = (5.0, 5.0, 0.0)
     scan = scan_for(ctx, pose)
     r = d.evaluate(pose, np.zeros(1), np.zeros(1), scan)
-    assert d._turn_clear(pose, np.array([0.3, -0.3]), scan).tolist() == [False, True]
+    assert d.turn_clear(pose, np.array([0.3, -0.3]), scan).tolist() == [False, True]
     dec = d._escape(pose, 0.0, (5.0, 9.0), r, d.weights, 0, scan)
     assert dec.recovery == "rotate" and dec.w < 0  # the free way
     # in open space the escape turn is committed: one direction until it faces the target
@@ -467,11 +467,11 @@ def test_boxed_in_robots_draw_who_yields_and_force_a_turn_after_repeated_standof
     for seed in range(8):  # the draw differs between generators
         d = DynamicWindowController(dynamic_ttc=1.5)
         d.reset(ctx)
-        d.rng = np.random.default_rng(seed)
+        d.escape.rng = np.random.default_rng(seed)
         scan = scan_for(ctx, pose, circles=boxed)
         r = d.evaluate(pose, np.zeros(1), np.zeros(1), scan)
         d._escape(pose, 0.0, (5.0, 9.0), r, d.weights, 0, scan)
-        modes.add(d._mode)
+        modes.add(d.escape.mode)
     assert modes == {"yield", "stand"}
     d = DynamicWindowController(dynamic_ttc=1.5, yield_probability=0.0, force_after=2)
     d.reset(ctx)

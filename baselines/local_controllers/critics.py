@@ -316,7 +316,7 @@ def register_critic(name: str) -> Callable[[type], type]:
     """Class decorator registering a critic under its YAML name."""
 
     def deco(cls: type) -> type:
-        cls.name = name
+        setattr(cls, "name", name)  # noqa: B010 -- a class attribute set by the decorator
         CRITICS[name] = cls
         return cls
 

@@ -39,6 +39,7 @@ from baselines.local_controllers.critics import (
     field_at,
     make_critic,
 )
+from baselines.local_controllers.escape import StallEscape
 from baselines.local_controllers.objective import (
     NOMINAL_WEIGHTS,
     Decision,
@@ -178,7 +179,7 @@ class DynamicWindowController:
         self.weights = {k: v / total for k, v in w.items()}
         self.critics = {name: make_critic(name) for name in self.weights}
         self.n_v, self.n_w = int(n_v), int(n_w)
-        self.t = np.arange(1, round(horizon / rollout_dt) + 1) * rollout_dt
+        self.t = np.arange(1, round(horizon / rollout_dt) + 1, dtype=np.float64) * rollout_dt
         self.normalisation = normalisation
         self.smoothing = smoothing
         self.c_max = c_max
@@ -198,7 +199,6 @@ class DynamicWindowController:
             raise ConfigError(f"yield_probability must be in [0, 1], got {yield_probability}")
         self.yield_probability = float(yield_probability)
         self.force_after = int(force_after)
-        self.rng = np.random.default_rng(0)
         self.inflation, self.n_circles = inflation, n_circles
         self.dynamic_inflation = dynamic_inflation
         self.inflation_rate, self.predict_dynamic = inflation_rate, predict_dynamic
@@ -223,13 +223,20 @@ class DynamicWindowController:
         self.field: Any = None
         self.goal_tolerance = 0.3
         self._stall = 0.0
-        self._mode = None
-        self._turn = self._esc_time = 0.0
-        self._esc_count, self._esc_origin = 0, (math.inf, math.inf)
+        self.escape = StallEscape(
+            stall_time=self.stall_time,
+            turn_done=self.turn_done,
+            force_after=self.force_after,
+            yield_probability=self.yield_probability,
+        )
         self.last: Decision | None = None
 
-    def reset(self, context: EpisodeContext) -> None:
-        """Takes the robot model and the floor plan of a new episode (field built once)."""
+    def reset(self, context: EpisodeContext, *, rng: np.random.Generator | None = None) -> None:
+        """Takes the robot model and the floor plan of a new episode (field built once).
+
+        ``rng`` is the stall escape's random stream (who yields in a standoff); the navigation
+        policy derives it from the episode seed and the agent (default: seed 0).
+        """
         self.limits = context.robot.limits
         self.dt = float(context.dt)
         self.goal_tolerance = float(context.goal_tolerance)
@@ -241,9 +248,7 @@ class DynamicWindowController:
         )  # signed: a footprint probe inside a shelf measures its depth (the "deeper" rule)
         self.evaluator = self._body = None  # rebuilt for this footprint and floor plan
         self._stall = 0.0
-        self._mode: str | None = None  # stall escape: None, "turn", "yield", "stand", "force"
-        self._turn = self._esc_time = 0.0
-        self._esc_count, self._esc_origin = 0, (math.inf, math.inf)
+        self.escape.reset(np.random.default_rng(0) if rng is None else rng)
         self.last = None
         if self.weight_adapter is not None:
             self.weight_adapter.reset(context)
@@ -486,7 +491,7 @@ class DynamicWindowController:
         # stalled: not moving although not at rest by choice (pushing, or choosing to stand)
         stopped = abs(v_c) < 0.05 and abs(w_c) < 0.1 and (vb < 0.02 or abs(v_c) < 0.5 * vb)
         self._stall = self._stall + self.dt if stopped else 0.0
-        if self._stall > self.stall_time or self._mode is not None:
+        if self._stall > self.stall_time or self.escape.mode is not None:
             escape = self._escape(pose, w_c, target, r, weights, n_ok, scan)
             if escape is not None:
                 return escape
@@ -533,85 +538,14 @@ class DynamicWindowController:
         n_ok: int,
         scan: Scan | None,
     ) -> Decision | None:
-        """One step of the stall escape (None when it is over and the DWA decides again).
+        """One step of the stall escape (:class:`~.escape.StallEscape`); None when it is over."""
+        return self.escape.step(self, pose, w_c, target, r, weights, n_ok, scan)
 
-        Entered after ``stall_time`` of stall. ``"turn"``: rotate in place towards the target,
-        the turn rolled out first over the next ``turn_check`` radians in both directions (a
-        turn whose footprint sweeps into the floor plan, or into a dynamic obstacle within
-        ``dynamic_ttc``, is not taken, and the other direction is tried); the robot keeps
-        turning the chosen way until it faces the target within ``turn_done`` (a single step of
-        turning would be undone by the heading term at the next decision). When neither turn
-        is clear with the floor plan alone around, the robot yields (below); with a dynamic
-        point within 2 m a standoff with another robot or a person is likely: it draws (from
-        ``rng``) whether it yields (``"yield"``, probability ``yield_probability``: it drives
-        the admissible candidate that ends with the most room ahead, away from the obstacles)
-        or stands (``"stand"``: it waits). Two robots nose to nose cannot back out (v_min = 0):
-        the draw breaks the symmetry that leaves both waiting or both turning. Each phase lasts
-        at most ``2·stall_time``. After ``force_after`` escapes within 0.5 m of where the first
-        began, the robot turns in place the way that touches a dynamic obstacle later
-        (``"force"``), accepting a contact with a robot at turning speed rather than a standoff
-        that never ends; a forced turn is still checked against the floor plan over its whole
-        sweep, with the body itself (it may use up the inflation, as a robot spawned or pushed
-        into a tight spot must to turn at all, and stands when both ways would touch a shelf),
-        and ends, as a ``"turn"`` does, when the robot faces the target.
-        """
-        bearing = math.remainder(
-            math.atan2(target[1] - pose[1], target[0] - pose[0]) - pose[2], 2 * math.pi
-        )
-        rate = min(self.limits.w_max, abs(w_c) + self.limits.alpha * self.dt)  # turn in place
-        if self._mode is None:
-            self._mode, self._turn, self._esc_time = "turn", 0.0, 0.0
-            if math.hypot(pose[0] - self._esc_origin[0], pose[1] - self._esc_origin[1]) > 0.5:
-                self._esc_count, self._esc_origin = 0, (float(pose[0]), float(pose[1]))
-            self._esc_count += 1
-        self._esc_time += self.dt
-        if self._esc_time > 2 * self.stall_time or (
-            self._mode in ("turn", "force") and self._turn != 0.0 and abs(bearing) < self.turn_done
-        ):
-            self._mode, self._stall = None, 0.0
-            return None
-        if self._mode == "turn" and self._turn == 0.0 and abs(bearing) < self.turn_done:
-            self._mode = "blocked"  # already facing the target: something is in the way
-        if self._mode == "turn":
-            sign = self._turn if self._turn != 0.0 else (1.0 if bearing >= 0 else -1.0)
-            clear = self._turn_clear(pose, np.array([sign * rate, -sign * rate]), scan)
-            if clear.any():
-                self._turn = sign if clear[0] else -sign
-                return self._in_place(pose, self._turn * rate, r, n_ok, weights, "rotate")
-            self._mode = "blocked"
-        if self._mode == "blocked":
-            if self._esc_count > self.force_after:
-                self._mode, self._turn = "force", 0.0
-            elif not self._dynamic_near(pose, scan):  # the floor plan alone blocks: make room
-                self._mode = "yield"
-            else:
-                self._mode = "yield" if self.rng.random() < self.yield_probability else "stand"
-            self._esc_time = self.dt
-        if self._mode == "force":  # the last resort: turn the way a dynamic obstacle is hit later
-            spins = np.array([rate, -rate])
-            room = self._turn_clear(pose, spins, None, body=True)  # never into the floor plan
-            if self._turn != 0.0:
-                room &= np.sign(spins) == self._turn
-            if room.any():
-                if self._turn == 0.0:
-                    later = np.zeros(2) if scan is None else (
-                        self.evaluate(pose, np.zeros(2), spins, scan).t_hit
-                    )  # fmt: skip
-                    later = np.where(room, later, -np.inf)
-                    self._turn = 1.0 if later[0] >= later[1] else -1.0
-                return self._in_place(pose, self._turn * rate, r, n_ok, weights, "force")
-            self._mode = "stand"  # boxed in by the floor plan: no turn without a contact
-        free = self._yield_set(pose, r, scan) if self._mode == "yield" else None
-        if free is not None and free.any():
-            best = self._most_room(r, free, scan)
-            vb, wb = float(r.v[best]), float(r.w[best])
-            traj = np.vstack([[r.start[0], r.start[1]], np.stack([r.x[best], r.y[best]], axis=1)])
-            clear = float(r.min_clearance[best])
-            self.last = Decision(vb, wb, traj, len(r), n_ok, weights, {}, "yield", clear)
-            return self.last
-        return self._in_place(pose, 0.0, r, n_ok, weights, "wait")
+    def end_stall(self) -> None:
+        """Clears the stall timer (the escape is over)."""
+        self._stall = 0.0
 
-    def _in_place(
+    def in_place(
         self,
         pose: Sequence[float],
         w: float,
@@ -625,14 +559,14 @@ class DynamicWindowController:
         return self.last
 
     @staticmethod
-    def _dynamic_near(pose: Sequence[float], scan: Scan | None, radius: float = 2.0) -> bool:
+    def dynamic_near(pose: Sequence[float], scan: Scan | None, radius: float = 2.0) -> bool:
         """Whether a dynamic point lies within ``radius`` of the robot."""
         if scan is None or not len(scan.dynamic_points):
             return False
         d = scan.dynamic_points - np.asarray(pose[:2], dtype=np.float64)
         return bool((np.einsum("ij,ij->i", d, d) < radius * radius).any())
 
-    def _turn_clear(
+    def turn_clear(
         self,
         pose: Sequence[float],
         spins: NDArray[np.float64],
@@ -662,6 +596,7 @@ class DynamicWindowController:
             clear = ~(alone.t_hit <= horizon)
         if self.dynamic_ttc is not None and scan is not None and len(scan.dynamic_points):
             spin = self.evaluate(pose, np.zeros(spins.size), spins, scan)
+            assert spin.t_hit_dynamic is not None, "a scan with dynamic points gives t_hit_dynamic"
             clear &= ~(spin.t_hit_dynamic < min(self.dynamic_ttc, horizon))
         return clear
 
@@ -674,17 +609,17 @@ class DynamicWindowController:
         never falls below its pass, so that the robot may move away instead of waiting to be
         touched (driving at an oncoming robot stays excluded).
         """
-        safe = ~(r.t_hit_dynamic < self.dynamic_ttc)
+        assert self.dynamic_ttc is not None and r.t_hit_dynamic is not None
+        safe = np.asarray(~(r.t_hit_dynamic < self.dynamic_ttc), dtype=bool)
         if safe.any() or r.min_dynamic_clearance is None or not len(scan.dynamic_points):
             return safe
         stand = self.evaluate(pose, np.zeros(1), np.zeros(1), scan)
-        t_stand = float(stand.t_hit_dynamic[0])  # type: ignore[index]
+        assert stand.t_hit_dynamic is not None and stand.min_dynamic_clearance is not None
+        t_stand = float(stand.t_hit_dynamic[0])
         later = (r.t_hit_dynamic > t_stand) | ~np.isfinite(r.t_hit_dynamic)
         return later & (r.min_dynamic_clearance >= float(stand.min_dynamic_clearance[0]) - 1e-3)
 
-    def _yield_set(
-        self, pose: Sequence[float], r: Rollouts, scan: Scan | None
-    ) -> NDArray[np.bool_]:
+    def yield_set(self, pose: Sequence[float], r: Rollouts, scan: Scan | None) -> NDArray[np.bool_]:
         """Candidates a yielding robot may take.
 
         Admissible against the floor plan (eq 15) and never closer to the dynamic obstacles than
@@ -695,10 +630,11 @@ class DynamicWindowController:
         ok = self.admissible(alone) & ~np.isfinite(alone.t_hit)
         if r.min_dynamic_clearance is not None and scan is not None and len(scan.dynamic_points):
             stand = self.evaluate(pose, np.zeros(1), np.zeros(1), scan).min_dynamic_clearance
+            assert stand is not None, "a scan with dynamic points gives dynamic clearances"
             ok &= r.min_dynamic_clearance >= float(stand[0]) - 0.01
         return ok
 
-    def _most_room(self, r: Rollouts, ok: NDArray[np.bool_], scan: Scan | None) -> int:
+    def most_room(self, r: Rollouts, ok: NDArray[np.bool_], scan: Scan | None) -> int:
         """The admissible candidate with the most room half a metre ahead of its end pose.
 
         Room is the distance of that point to the floor plan (static distance field) and to

@@ -27,7 +27,7 @@ DYN_EXACT = 0.5
 
 
 @njit(cache=True, inline="always")
-def _field(values, ox, oy, res, x, y):  # type: ignore[no-untyped-def]
+def _field(values, ox, oy, res, x, y):
     # bilinear between sample centres (as critics.field_at); 0 outside the field
     h, w = values.shape
     if x < ox or y < oy or math.floor((x - ox) / res) >= w or math.floor((y - oy) / res) >= h:
@@ -44,7 +44,7 @@ def _field(values, ox, oy, res, x, y):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def _pose_clearance(  # type: ignore[no-untyped-def]
+def _pose_clearance(
     x, y, c, s, tk, offsets, radius, probes, hl, hw, values, ox, oy, res, pts, pvel, infl, rate
 ):
     # c, s: cosine and sine of the heading (the caller has them from the arc)
@@ -75,7 +75,7 @@ def _pose_clearance(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def rollout_clearance(  # type: ignore[no-untyped-def]
+def rollout_clearance(
     x0, y0, th0, v, w, t, offsets, radius, probes, hl, hw, values, ox, oy, res, pts, pvel, infl,
     rate,
 ):  # fmt: skip
@@ -126,7 +126,7 @@ def rollout_clearance(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def crossings_kernel(x0, y0, xs, ys, a, b):  # type: ignore[no-untyped-def]
+def crossings_kernel(x0, y0, xs, ys, a, b):
     """(n, G) booleans: does the polyline start → (xs[i], ys[i]) cross segment a[g]–b[g]."""
     n, nt = xs.shape
     g_n = a.shape[0]

@@ -16,6 +16,7 @@ p + vel·t at each rollout sample, with a margin ``inflation + inflation_rate·t
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -126,7 +127,7 @@ class RolloutEvaluator:
             )  # fmt: skip
         else:
             x, y, th = rollout((x0, y0, th0), v, w, self.t)
-            kw = {"velocities": vel, "inflation_rate": self.inflation_rate}
+            kw: dict[str, Any] = {"velocities": vel, "inflation_rate": self.inflation_rate}
             clear = footprint_clearance(
                 x, y, th, fp, self.field, pts, self.dynamic_inflation, times=self.t, **kw
             )

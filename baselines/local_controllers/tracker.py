@@ -107,8 +107,8 @@ class PurePursuitTracker:
         self._phase_start = np.zeros(2)
         self._blocker: NDArray[np.float64] | None = None
 
-    def reset(self, context: EpisodeContext) -> None:
-        """Takes the robot model of a new episode."""
+    def reset(self, context: EpisodeContext, *, rng: np.random.Generator | None = None) -> None:
+        """Takes the robot model of a new episode (the tracker draws nothing: ``rng`` is unused)."""
         self.limits = context.robot.limits
         self.dt = float(context.dt)
         self.goal_tolerance = float(context.goal_tolerance)
