@@ -1,4 +1,4 @@
-# The README main job: a small comparison (42 episodes, about 40 s on 2 cores with 2 workers).
+# The README main job: a small comparison (42 episodes, about 80 s on 2 cores with 2 workers).
 #   python -m baselines.evaluate configs/experiments/quick.yaml
 # Results go to results/quick (results.csv, summary.md, plots/, video/); see docs/evaluation.md.
 name: quick
