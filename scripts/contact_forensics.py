@@ -82,8 +82,12 @@ def parse_layout(spec: str) -> tuple[str, float]:
     return (path, float(cell)) if sep else (spec, 1.0)
 
 
-def agent_seed(seed: int, k: int) -> int:
-    """Seed of robot ``k``'s policy in episode ``seed`` (distinct per robot)."""
+def forensics_seed(seed: int, k: int) -> int:
+    """Seed of robot ``k``'s policy in episode ``seed`` (distinct per robot).
+
+    Not the evaluation's ``acodwa_env.policy.agent_seed``: the forensics tables in
+    docs/planners_local.md were measured with this simpler derivation and reproduce with it.
+    """
     return 1_000 * int(seed) + k
 
 
@@ -153,7 +157,7 @@ def run_one(
     agents = list(env.agents)
     pols = {a: make_policy(policy, **(overrides or {})) for a in agents}
     for k, a in enumerate(agents):
-        pols[a].reset(infos[a]["context"], seed=agent_seed(seed, k))
+        pols[a].reset(infos[a]["context"], seed=forensics_seed(seed, k))
     u = env.unwrapped if hasattr(env, "unwrapped") else env
     world, grid, spec = u.world, u.layout.grid, u.config.robot
     outline = shelf_outline(np.asarray(grid.occupied), grid.resolution, tuple(grid.origin))
