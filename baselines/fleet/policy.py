@@ -176,8 +176,8 @@ class FleetPolicy:
         angles = np.asarray(context.ray_angles, dtype=np.float64)
         self._cos, self._sin = np.cos(angles), np.sin(angles)
         self._reach = 0.5 * context.robot.length + self.stop_distance
-        self._half_width = 0.5 * context.robot.width + 0.05
-        self._half_length, self._half_w = 0.5 * context.robot.length, 0.5 * context.robot.width
+        self._lane_half_width = 0.5 * context.robot.width + 0.05  # the lane of the worker stop
+        self._half_length, self._half_width = 0.5 * context.robot.length, 0.5 * context.robot.width
         self._pose = np.array(context.start, dtype=np.float64)
 
     def act(self, observation: Mapping[str, NDArray[np.float32]]) -> NDArray[np.float32]:
@@ -318,7 +318,7 @@ class FleetPolicy:
 
     def _footprint_cells(self, pose: NDArray[np.float64], cell: Cell) -> list[Cell]:
         """The cells under the footprint's corners (the centre's cell first)."""
-        hl, hw = 0.5 * self.context.robot.length, 0.5 * self.context.robot.width
+        hl, hw = self._half_length, self._half_width
         c, s = math.cos(pose[2]), math.sin(pose[2])
         out = [cell]
         for dx, dy in ((hl, hw), (hl, -hw), (-hl, hw), (-hl, -hw)):
@@ -335,7 +335,7 @@ class FleetPolicy:
         point 2 cm beyond it is free on the floor plan, so it is a worker, a cart or a robot.
         """
         x, y = lidar * self._cos, lidar * self._sin
-        lane = np.flatnonzero((x > 0) & (x < self._reach) & (np.abs(y) < self._half_width))
+        lane = np.flatnonzero((x > 0) & (x < self._reach) & (np.abs(y) < self._lane_half_width))
         c, s = math.cos(pose[2]), math.sin(pose[2])
         for i in lane:
             r = lidar[i] + 0.02
@@ -350,13 +350,13 @@ class FleetPolicy:
 
         A robot that stands off its cell's centre can reach into it; it moves on first.
         """
-        sweep = math.hypot(0.5 * self.context.robot.length, 0.5 * self.context.robot.width)
+        sweep = math.hypot(self._half_length, self._half_width)
         here = pose[:2][None]
         for agent, m in self.channel.read().items():
             if agent == self.context.agent or "pose" not in m:
                 continue
             x, y, th = (np.array([v]) for v in m["pose"])
-            d = rectangle_point_distance(x, y, th, here, self._half_length, self._half_w)
+            d = rectangle_point_distance(x, y, th, here, self._half_length, self._half_width)
             if float(d[0]) < sweep + 0.03:
                 return False
         return True
