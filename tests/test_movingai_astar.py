@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
@@ -32,12 +30,16 @@ def test_astar_reproduces_scen_optimal_length(map_name: str, scen_name: str) -> 
         assert path_length(result.cells) == pytest.approx(result.length, abs=1e-9)
 
 
-def test_astar_paper_grid_under_5ms() -> None:
+def test_astar_cold_and_warm_grids_plan_the_same_path() -> None:
+    """The adjacency cache changes the cost of a plan, never the plan.
+
+    Its cost (cold and warm, on the paper grid) is measured by
+    ``benchmarks/bench_global_planners.py``, not asserted here: timings belong to benchmarks.
+    """
     grid = load_layout("paper_30x30").grid
-    times = []
-    for _ in range(5):
+    warm = AStarPlanner().plan(grid, (0, 0), (29, 29), np.random.default_rng(0))
+    for _ in range(2):
         fresh = OccupancyGrid(grid.occupied)  # cold: the adjacency cache is rebuilt
-        t0 = time.perf_counter()
-        AStarPlanner().plan(fresh, (0, 0), (29, 29), np.random.default_rng(0))
-        times.append(time.perf_counter() - t0)
-    assert min(times) < 5e-3, times
+        cold = AStarPlanner().plan(fresh, (0, 0), (29, 29), np.random.default_rng(0))
+        np.testing.assert_array_equal(cold.cells, warm.cells)
+        assert cold.length == warm.length
