@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fresh lint bench clean
+.PHONY: demo test test-fresh lint bench results clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -29,6 +29,13 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_env.py
+
+# The benchmark protocol end to end (docs/evaluation.md, Suites): both suites at HEAD, then
+# docs/results.md from them. Interrupted runs continue where they stopped.
+results: $(STAMP)
+	$(BIN)/python -m baselines.evaluate configs/experiments/paper.yaml --resume
+	$(BIN)/python -m baselines.evaluate configs/experiments/generalization.yaml --resume
+	$(BIN)/python scripts/paper_results.py results/paper --generalization results/generalization --out docs/results.md
 
 clean:
 	rm -rf $(VENV) results runs .pytest_cache

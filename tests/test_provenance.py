@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 from conftest import ROOT, load_script
 
+from acodwa_env.layouts.generator import EVALUATION_SEEDS
 from baselines.evaluate import main
 from baselines.evaluation import EvaluationError, load_experiment, run_experiment
 from baselines.evaluation import report as rep
@@ -118,4 +119,6 @@ def test_suites_use_evaluation_seeds_only():
             assert {envs[f"handling{n}"].n_robots for n in (4, 8, 16)} == {4, 8, 16}
         else:
             layouts = {c.layout for c in envs.values()}
-            assert layouts == {"warehouse-10-20-10-2-1", "warehouse-10-20-10-2-2"}
+            assert {"warehouse-10-20-10-2-1", "warehouse-10-20-10-2-2"} <= layouts
+            generated = {int(x.split(":")[1]) for x in layouts if x.startswith("generated:")}
+            assert generated and generated <= set(EVALUATION_SEEDS), generated

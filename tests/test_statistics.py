@@ -188,3 +188,22 @@ def test_null_effects_are_flagged_at_most_at_the_stated_rate():
     assert any_holm / draws <= st.ALPHA + margin
     # without the correction the same family would cry wolf far more often
     assert any_raw / draws > 3 * st.ALPHA
+
+
+def test_generalization_section_pools_scenarios_and_flags_the_real_effect(tmp_path):
+    effects = {("aco_dwa", "collisions_robot"): 0.2}
+    episodes = synthetic_episodes(np.random.default_rng(11), effects)
+    names = {"corner": "gen1000_single", "random": "wh1_single", "handling4": "gen1006_fleet4",
+             "handling8": "wh1_fleet4"}  # fmt: skip
+    renamed = {(names[sc], p): v for (sc, p), v in episodes.items() if sc in names}
+    folder = _run_folder(tmp_path, synthetic_rows(renamed), rep.source_digest())
+    text = pr.build_generalization(folder)
+    assert "## gen1000_single: one robot, random pairs" in text
+    assert "## wh1_fleet4: handling fleet with workers" in text
+    (robot,) = [x for x in text.splitlines() if "fewer robot-robot contacts per task" in x]
+    assert "supported**" in robot and "Holm over 9 comparisons" in robot
+    pooled = [x for x in text.splitlines() if "robot_events_per_task, gen1006_fleet4, wh1" in x]
+    assert len(pooled) == 3
+    # every policy succeeds in every synthetic episode: no success difference to flag
+    (success,) = [x for x in text.splitlines() if "reaches the goal more often" in x]
+    assert "**not shown**" in success
