@@ -37,8 +37,11 @@ import numpy as np
 import pymunk
 
 import acodwa_env
+from acodwa_env.config import PhysicsConfig
 from acodwa_env.sim.contacts import KINDS
 from acodwa_env.sim.robot import OBSTACLE, ROBOT, SHELF, WALL
+
+DEFAULT_SUBSTEPS: int = PhysicsConfig().substeps
 
 PENETRATION_LIMIT = 0.05  # m: how deep a robot may sink into a shelf (min_clearance > -5 cm)
 _KIND_COLUMN = {SHELF: 0, WALL: 0, ROBOT: 1, OBSTACLE: 2}
@@ -261,7 +264,7 @@ def run_stress(
         n_carts: carts.
         max_cycles: episode length; the env is reset once every robot has finished.
         mode: ``"handling"`` (robots get new goals and keep driving) or ``"single"``.
-        substeps: physics substeps per control step (None: the config default, 4).
+        substeps: physics substeps per control step (None: the config default).
 
     Returns:
         The :class:`StressReport`.
@@ -324,7 +327,7 @@ def plot_reports(paths: list[str], out: str) -> None:
     fig, ax = plt.subplots(figsize=(7.5, 3.6))
     width = 0.8 / len(reports)
     for j, r in enumerate(reports):
-        sub = r.get("substeps") or 4
+        sub = r.get("substeps") or DEFAULT_SUBSTEPS
         label = f"{r['n_robots']} robots, {r['steps']:,} steps, {sub} substeps"
         vals = [100 * r["worst_overlap_by_kind"][k] for k in kinds]
         ax.bar(np.arange(3) + (j - (len(reports) - 1) / 2) * width, vals, width, label=label)
@@ -349,7 +352,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--max-cycles", type=int, default=5_000)
     p.add_argument("--mode", choices=("handling", "single"), default="handling")
     p.add_argument("--layout", default="paper_30x30")
-    p.add_argument("--substeps", type=int, help="physics substeps (default: the config's 4)")
+    p.add_argument(
+        "--substeps", type=int, help=f"physics substeps (default: the config's {DEFAULT_SUBSTEPS})"
+    )
     p.add_argument("--plot-from", nargs="+", help="saved JSON reports to plot instead of a run")
     p.add_argument("--plot", help="PNG for --plot-from")
     args = p.parse_args(argv)
