@@ -258,6 +258,7 @@ class GapPheromoneWeights:
         self.robot_width = 0.5
         self.grid: OccupancyGrid | None = None
         self.pheromone: dict[tuple[object, ...], float] = {}
+        self._keys: dict[tuple[object, ...], tuple[object, ...]] = {}
         self._set_state([], [], 0.0, blend_weights(0.0, self.w_open, self.w_caution))
 
     def _set_state(
@@ -274,6 +275,7 @@ class GapPheromoneWeights:
         self.robot_width = float(context.robot.width)
         self.grid = context.layout.grid
         self.pheromone = {}
+        self._keys = {}
         self._set_state([], [], 0.0, blend_weights(0.0, self.w_open, self.w_caution))
 
     def find_gaps(self, obstacles: Sequence[Obstacle], pose: Sequence[float]) -> list[Gap]:
@@ -288,10 +290,17 @@ class GapPheromoneWeights:
             psi = abs(math.remainder(math.atan2(mid[1] - y, mid[0] - x) - th, 2 * math.pi))
             d_s = float(pass_through_index(psi, self.limits, a=self.a, b=self.b))
             eff = d_ij - self.robot_width
-            key = tuple(sorted((o1.identity, o2.identity), key=repr))
+            key = self._pair_key(o1.identity, o2.identity)
             passable = bool(is_passable(eff, d_s, self.sigma))
             gaps.append(Gap(key, o1.point, o2.point, d_ij, psi, d_s, eff, passable))
         return gaps
+
+    def _pair_key(self, a: tuple[object, ...], b: tuple[object, ...]) -> tuple[object, ...]:
+        """The pheromone key of a gap: both identities sorted by repr (memoised, repr is slow)."""
+        key = self._keys.get((a, b))
+        if key is None:
+            key = self._keys[(a, b)] = tuple(sorted((a, b), key=repr))
+        return key
 
     def update(
         self,

@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 from acodwa_env.errors import ConfigError
 from acodwa_env.kinematics import DriveLimits
 from acodwa_env.policy import EpisodeContext
+from baselines.local_controllers import kernels
 from baselines.local_controllers.critics import (
     CriticContext,
     Footprint,
@@ -50,6 +51,7 @@ from baselines.local_controllers.objective import (
 from baselines.local_controllers.rollouts import (
     BACKENDS,
     CONTACT_GUARD,
+    CandidateTerms,
     RolloutEvaluator,
     last_free_time,
     rollout,
@@ -57,6 +59,9 @@ from baselines.local_controllers.rollouts import (
 from baselines.local_controllers.scan import Scan, static_distance_field
 
 MIN_SPAN: dict[str, float] = {"heading": 0.3, "clearance": 0.3}
+SCORINGS = ("kernel", "reference")
+#: the critics that the candidate kernel computes
+_KERNEL_CRITICS = frozenset(("heading", "clearance", "velocity"))
 
 __all__ = ["NOMINAL_WEIGHTS", "Decision", "DynamicWindowController", "normalise", "rollout"]
 
@@ -115,6 +120,10 @@ class DynamicWindowController:
         min_span: per critic, the smallest min-max denominator (see :func:`normalise`); default
             heading 0.3 rad, clearance 0.3 m.
         backend: ``"numba"`` (compiled kernel) or ``"numpy"`` (readable reference).
+        scoring: ``"kernel"``: with the numba backend, the rollouts, the critics, eq (15) and the
+            choice of eq (18) in numba kernels (the default critics, min-max, no smoothing; any
+            other configuration uses the reference); ``"reference"``: the numpy critics and
+            objective. Both give bit-identical scores and decisions (tests/test_dwa_kernels.py).
         heading_margin: see :class:`~baselines.local_controllers.critics.HeadingCritic`, m.
         lookahead: carrot distance along the path for the heading critic, m.
         heading_carrot: heading against a carrot ahead of each end pose (see HeadingCritic).
@@ -154,6 +163,7 @@ class DynamicWindowController:
         hard_speed_cap: bool = True,
         min_span: Mapping[str, float] | None = None,
         backend: str = "numba",
+        scoring: str = "kernel",
         heading_margin: float = 0.5,
         lookahead: float = 1.5,
         heading_carrot: bool = False,
@@ -170,6 +180,8 @@ class DynamicWindowController:
             raise ConfigError(f"dynamic_ttc must be > 0 or None, got {dynamic_ttc}")
         if backend not in BACKENDS:
             raise ConfigError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        if scoring not in SCORINGS:
+            raise ConfigError(f"scoring must be one of {SCORINGS}, got {scoring!r}")
         w = dict(NOMINAL_WEIGHTS if weights is None else weights)
         if not w or any(not (val >= 0 and math.isfinite(val)) for val in w.values()):
             raise ConfigError(f"critic weights must be finite and >= 0, got {w}")
@@ -209,6 +221,7 @@ class DynamicWindowController:
             dynamic_brake_buffer,
         )
         self.backend, self.hard_speed_cap = backend, hard_speed_cap
+        self.scoring = scoring
         self.min_span = dict(MIN_SPAN if min_span is None else min_span)
         self.evaluator: RolloutEvaluator | None = None
         self._body: RolloutEvaluator | None = None
@@ -431,23 +444,7 @@ class DynamicWindowController:
             brake = self.brake_speed(pose, scan)
             speed_cap = brake if speed_cap is None else min(float(speed_cap), brake)
         v, w = self.sample(v_c, w_c)
-        r = self.evaluate(pose, v, w, scan)
-        ctx = CriticContext(
-            np.asarray(target, dtype=np.float64),
-            self.limits,
-            self.c_max,
-            None if goal is None else np.asarray(goal, dtype=np.float64),
-            self.goal_tolerance,
-            path,
-            self.heading_margin,
-            self.lookahead,
-            speed_cap,
-            self.heading_carrot,
-        )
-        scores = {name: c.score(r, ctx) for name, c in self.critics.items()}
-        ok = self.admissible(r)
-        for s in scores.values():
-            ok &= np.isfinite(s)
+        r, scores, ok = self._candidates(pose, v, w, scan, target, goal, path, speed_cap)
         if self.dynamic_ttc is not None and r.t_hit_dynamic is not None:
             ok &= self._dynamic_safe(pose, r, scan)
         if self.prefer_collision_free:
@@ -477,16 +474,7 @@ class DynamicWindowController:
         n_ok = int(ok.sum())
         if n_ok == 0:
             return self._recover(pose, v_c, w_c, target, r, weights, scan)
-        norm = {
-            k: normalise(s, ok, self.normalisation, self.min_span.get(k, 0.0))
-            for k, s in scores.items()
-        }
-        g = sum(weights.get(k, 0.0) * norm[k] for k in norm)
-        g = np.asarray(g, dtype=np.float64)
-        if self.smoothing:
-            g = smooth(g, ok, self.n_v, self.n_w)
-        g = np.where(ok, g, -np.inf)
-        best = int(np.argmax(g))
+        best, norm = self._choose(scores, ok, weights)
         vb, wb = float(v[best]), float(w[best])
         # stalled: not moving although not at rest by choice (pushing, or choosing to stand)
         stopped = abs(v_c) < 0.05 and abs(w_c) < 0.1 and (vb < 0.02 or abs(v_c) < 0.5 * vb)
@@ -500,6 +488,87 @@ class DynamicWindowController:
         clear = float(r.min_clearance[best])
         self.last = Decision(vb, wb, traj, len(r), n_ok, weights, breakdown, None, clear)
         return self.last
+
+    def _candidates(
+        self,
+        pose: Sequence[float],
+        v: NDArray[np.float64],
+        w: NDArray[np.float64],
+        scan: Scan,
+        target: Sequence[float],
+        goal: Sequence[float] | None,
+        path: NDArray[np.float64] | None,
+        speed_cap: float | None,
+    ) -> tuple[Rollouts, dict[str, NDArray[np.float64]], NDArray[np.bool_]]:
+        """The rollouts, the critic scores and U_a (eq 15, finite scores) of the candidates.
+
+        With ``scoring="kernel"`` (and the numba backend, the heading, clearance and velocity
+        critics, no heading carrot in use) one kernel call
+        (:meth:`RolloutEvaluator.candidates`); otherwise, and as the reference that the kernel
+        equals bit for bit, :meth:`evaluate`, the critics and :meth:`admissible`.
+        """
+        carrot = self.heading_carrot and path is not None and len(path) >= 2
+        kernel = self.scoring == "kernel" and self.backend == "numba"
+        if kernel and not carrot and set(self.critics) <= _KERNEL_CRITICS:
+            vel = scan.dynamic_velocities if self.predict_dynamic else None
+            terms = CandidateTerms(
+                (float(target[0]), float(target[1])), self.heading_margin, self.c_max, speed_cap,
+                self.dt if self.reaction else 0.0, self.limits.a_brake, self.limits.alpha,
+                self.angular_admissibility,
+            )  # fmt: skip
+            r, by_name, ok = self._evaluator().candidates(
+                pose, v, w, scan.dynamic_points, vel, terms
+            )
+            return r, {k: by_name[k] for k in self.critics}, ok
+        r = self.evaluate(pose, v, w, scan)
+        ctx = CriticContext(
+            np.asarray(target, dtype=np.float64),
+            self.limits,
+            self.c_max,
+            None if goal is None else np.asarray(goal, dtype=np.float64),
+            self.goal_tolerance,
+            path,
+            self.heading_margin,
+            self.lookahead,
+            speed_cap,
+            self.heading_carrot,
+        )
+        scores = {name: c.score(r, ctx) for name, c in self.critics.items()}
+        ok = self.admissible(r)
+        for s in scores.values():
+            ok &= np.isfinite(s)
+        return r, scores, ok
+
+    def _choose(
+        self,
+        scores: Mapping[str, NDArray[np.float64]],
+        ok: NDArray[np.bool_],
+        weights: Mapping[str, float],
+    ) -> tuple[int, dict[str, NDArray[np.float64]]]:
+        """The best admissible candidate (U not empty) and the normalised terms (eq 18).
+
+        ``scoring="kernel"`` with min-max normalisation and no smoothing:
+        :func:`~baselines.local_controllers.kernels.choose_kernel`, bit-identical to the
+        reference below (:func:`normalise`, the weighted sum, :func:`smooth`, the argmax).
+        """
+        if self.scoring == "kernel" and self.normalisation == "minmax" and not self.smoothing:
+            names = list(scores)
+            best, norm2 = kernels.choose_kernel(
+                np.stack([scores[k] for k in names]), ok,
+                np.array([weights.get(k, 0.0) for k in names], dtype=np.float64),
+                np.array([self.min_span.get(k, 0.0) for k in names], dtype=np.float64),
+            )  # fmt: skip
+            return int(best), dict(zip(names, norm2, strict=True))
+        norm = {
+            k: normalise(s, ok, self.normalisation, self.min_span.get(k, 0.0))
+            for k, s in scores.items()
+        }
+        g = sum(weights.get(k, 0.0) * norm[k] for k in norm)
+        g = np.asarray(g, dtype=np.float64)
+        if self.smoothing:
+            g = smooth(g, ok, self.n_v, self.n_w)
+        g = np.where(ok, g, -np.inf)
+        return int(np.argmax(g)), norm
 
     def _recover(
         self,

@@ -22,6 +22,8 @@ from numba import njit
 from numpy.typing import NDArray
 
 _W_EPS = 1e-6  # as acodwa_env.kinematics.unicycle_step
+#: as baselines.local_controllers.rollouts.CONTACT_GUARD (which imports this module)
+CONTACT_GUARD = 0.005
 #: the clearance to dynamic points is exact below this (farther points are skipped), m
 DYN_EXACT = 0.5
 
@@ -43,18 +45,9 @@ def _field(values, ox, oy, res, x, y):
     return (1.0 - ty) * bottom + ty * top
 
 
-@njit(cache=True)
-def _pose_clearance(
-    x, y, c, s, tk, offsets, radius, probes, hl, hw, values, ox, oy, res, pts, pvel, infl, rate
-):
-    # c, s: cosine and sine of the heading (the caller has them from the arc)
-    m = math.inf
-    for o in range(offsets.size):
-        q = _field(values, ox, oy, res, x + offsets[o] * c, y + offsets[o] * s) - radius
-        m = min(m, q)
-    for p in range(probes.shape[0]):
-        bx, by = probes[p, 0], probes[p, 1]
-        m = min(m, _field(values, ox, oy, res, x + bx * c - by * s, y + bx * s + by * c))
+@njit(cache=True, inline="always")
+def _dynamic_clearance(x, y, c, s, tk, hl, hw, pts, pvel, infl, rate, m):
+    # the exact rectangle distance to the predicted points; m: the static clearance of the pose
     margin = infl + rate * tk
     reach = math.sqrt(hl * hl + hw * hw) + margin
     md = math.inf
@@ -72,6 +65,65 @@ def _pose_clearance(
         d = math.sqrt(ox_ * ox_ + oy_ * oy_) + min(max(ax, ay), 0.0)
         md = min(md, d - margin)
     return min(m, md), md
+
+
+@njit(cache=True)
+def _pose_clearance(
+    x, y, c, s, tk, offsets, radius, probes, hl, hw, values, ox, oy, res, pts, pvel, infl, rate
+):
+    # c, s: cosine and sine of the heading (the caller has them from the arc)
+    m = math.inf
+    for o in range(offsets.size):
+        q = _field(values, ox, oy, res, x + offsets[o] * c, y + offsets[o] * s) - radius
+        m = min(m, q)
+    for p in range(probes.shape[0]):
+        bx, by = probes[p, 0], probes[p, 1]
+        m = min(m, _field(values, ox, oy, res, x + bx * c - by * s, y + bx * s + by * c))
+    return _dynamic_clearance(x, y, c, s, tk, hl, hw, pts, pvel, infl, rate, m)
+
+
+@njit(cache=True, inline="always")
+def _static_clearance_pruned(
+    x, y, c, s, offsets, radius, probes, values, ox, oy, res, order, par, slack, reach, lb
+):
+    # the static part of _pose_clearance, bit-identical, skipping the edge probes that provably
+    # read more than the minimum so far (see probe_schedule); lb: scratch, one entry a probe
+    h, w = values.shape
+    m = math.inf
+    for o in range(offsets.size):
+        q = _field(values, ox, oy, res, x + offsets[o] * c, y + offsets[o] * s) - radius
+        m = min(m, q)
+    # the Lipschitz bound holds inside the field (0 outside): prune only when every probe is in
+    inside = (
+        x - ox >= reach and y - oy >= reach and ox + w * res - x >= reach
+        and oy + h * res - y >= reach
+    )  # fmt: skip
+    # |Δf| <= G·(|Δx| + |Δy|) and a body-frame offset d turns into |Δx| + |Δy| <= d·(|c| + |s|)
+    turn = abs(c) + abs(s)
+    for idx in range(order.size):
+        p = order[idx]
+        a, b = par[p, 0], par[p, 1]
+        if inside and a >= 0:
+            bound = max(lb[a] - turn * slack[p, 0], lb[b] - turn * slack[p, 1]) - 1e-9
+            if bound > m:
+                lb[p] = bound
+                continue
+        bx, by = probes[p, 0], probes[p, 1]
+        q = _field(values, ox, oy, res, x + bx * c - by * s, y + bx * s + by * c)
+        lb[p] = q
+        m = min(m, q)
+    return m
+
+
+@njit(cache=True, inline="always")
+def _arc(x0, y0, th0, s0, c0, vi, wi, tk):
+    # the exact constant-(v, ω) arc at time tk: x, y, theta, cos theta, sin theta
+    th = th0 + wi * tk
+    c, s = math.cos(th), math.sin(th)
+    if abs(wi) < _W_EPS:
+        mid = th0 + 0.5 * wi * tk
+        return x0 + vi * tk * math.cos(mid), y0 + vi * tk * math.sin(mid), th, c, s
+    return x0 + vi / wi * (s - s0), y0 - vi / wi * (c - c0), th, c, s
 
 
 @njit(cache=True)
@@ -104,15 +156,7 @@ def rollout_clearance(
         vi, wi = v[i], w[i]
         for k in range(nt):
             tk = t[k]
-            th = th0 + wi * tk
-            c, s = math.cos(th), math.sin(th)
-            if abs(wi) < _W_EPS:
-                mid = th0 + 0.5 * wi * tk
-                x = x0 + vi * tk * math.cos(mid)
-                y = y0 + vi * tk * math.sin(mid)
-            else:
-                x = x0 + vi / wi * (s - s0)
-                y = y0 - vi / wi * (c - c0)
+            x, y, th, c, s = _arc(x0, y0, th0, s0, c0, vi, wi, tk)
             xs[i, k], ys[i, k], ths[i, k] = x, y, th
             cl[i, k], cld[i, k] = _pose_clearance(
                 x, y, c, s, tk, offsets, radius, probes, hl, hw, values, ox, oy, res, pts, pvel,
@@ -123,6 +167,168 @@ def rollout_clearance(
         rate,
     )  # fmt: skip
     return xs, ys, ths, cl, cld, start, start_d
+
+
+@njit(cache=True, inline="always")
+def _first_hit(row, t, c0, margin):
+    # RolloutEvaluator._first_hit for one candidate: index of the first hit sample, -1 if none
+    touch = -margin + CONTACT_GUARD
+    if c0 > 0.0:
+        thr = 0.0
+    elif c0 > touch:
+        thr = max(c0 - 0.01, touch)
+    else:
+        thr = c0 - 1e-3
+    for k in range(t.size):
+        if row[k] <= thr:
+            return k
+    return -1
+
+
+@njit(cache=True)
+def candidate_kernel(
+    x0, y0, th0, v, w, t, offsets, radius, probes, hl, hw, values, ox, oy, res, pts, pvel, infl,
+    rate, order, par, slack, reach_in, margin, tx, ty, reach, c_max, speed_cap, reaction, a_brake,
+    alpha, angular,
+):  # fmt: skip
+    """The whole candidate evaluation of a DWA decision in one call.
+
+    :func:`rollout_clearance` (arguments as there, and the probe schedule ``order, par,
+    slack, reach_in`` of :func:`probe_schedule`: the same clearances, fewer field reads), then
+    per candidate what
+    :class:`~baselines.local_controllers.rollouts.RolloutEvaluator` derives from it (first
+    contact with the floor plan, ``margin`` being the footprint inflation, and with the
+    dynamic points; d_free of eq 15), the clearance and velocity critics, the geometry of the
+    heading critic without a carrot (target ``tx, ty``; ``reach`` = max(‖target − start‖ −
+    heading margin, 0), computed by the caller as the critic does) and the admissible
+    set U_a of eq (15) (``reaction``: the control period or 0; ``angular``: also the rotation
+    condition). ``speed_cap`` is NaN for none. The same arithmetic, in the same order, as the
+    numpy code of the critics, the evaluator and ``DynamicWindowController.admissible``, so
+    that every output is bit-identical to theirs.
+
+    Returns:
+        x, y, theta, clearance (each (n, T)), start clearance, then (n,) arrays: min clearance,
+        t_hit, d_free, t_hit_dynamic, min dynamic clearance, heading target offset dy and dx and
+        the heading at the heading sample (the heading score is
+        π − |wrap(atan2(dy, dx) − ψ)|, left to numpy's arctan2), clearance score, velocity
+        score, eq (15) admissibility.
+    """
+    n, nt = v.size, t.size
+    xs = np.empty((n, nt))
+    ys = np.empty((n, nt))
+    ths = np.empty((n, nt))
+    cl = np.empty((n, nt))
+    cld = np.empty((n, nt))
+    lb = np.empty(probes.shape[0])
+    s0, c0_ = math.sin(th0), math.cos(th0)
+    for i in range(n):
+        vi, wi = v[i], w[i]
+        for k in range(nt):
+            tk = t[k]
+            x, y, th, c, s = _arc(x0, y0, th0, s0, c0_, vi, wi, tk)
+            xs[i, k], ys[i, k], ths[i, k] = x, y, th
+            m = _static_clearance_pruned(
+                x, y, c, s, offsets, radius, probes, values, ox, oy, res, order, par, slack,
+                reach_in, lb,
+            )  # fmt: skip
+            cl[i, k], cld[i, k] = _dynamic_clearance(
+                x, y, c, s, tk, hl, hw, pts, pvel, infl, rate, m
+            )
+    c0, c0d = _pose_clearance(
+        x0, y0, c0_, s0, 0.0, offsets, radius, probes, hl, hw, values, ox, oy, res, pts, pvel,
+        infl, rate,
+    )  # fmt: skip
+    min_cl = np.empty(n)
+    t_hit = np.empty(n)
+    d_free = np.empty(n)
+    t_dyn = np.empty(n)
+    min_dyn = np.empty(n)
+    h_dy = np.empty(n)
+    h_dx = np.empty(n)
+    h_psi = np.empty(n)
+    s_clear = np.empty(n)
+    s_vel = np.empty(n)
+    ok = np.empty(n, dtype=np.bool_)
+    horizon = t[nt - 1]
+    for i in range(n):
+        m, md = math.inf, math.inf
+        for k in range(nt):
+            m = min(m, cl[i, k])
+            md = min(md, cld[i, k])
+        min_cl[i], min_dyn[i] = m, md
+        u = abs(v[i])
+        kh = _first_hit(cl[i], t, c0, margin)
+        t_free = math.inf
+        if kh >= 0:
+            t_hit[i] = t[kh]
+            t_free = t[kh - 1] if kh > 0 else 0.0
+            d_free[i] = u * t_free
+        else:
+            t_hit[i] = math.inf
+            d_free[i] = math.inf
+        kd = _first_hit(cld[i], t, c0d, infl)
+        t_dyn[i] = t[kd] if kd >= 0 else math.inf
+        # heading critic: the sample where the arc last stays short of the target
+        cnt = 0
+        for k in range(nt):
+            if u * t[k] <= reach + 1e-9:
+                cnt += 1
+        kk = min(max(cnt - 1, 0), nt - 1)
+        h_dy[i], h_dx[i], h_psi[i] = ty - ys[i, kk], tx - xs[i, kk], ths[i, kk]
+        # clearance critic
+        if kh >= 0:
+            s_clear[i] = c_max * (t_hit[i] / horizon - 1.0)
+        else:
+            s_clear[i] = min(max(m, 0.0), c_max)
+        # velocity critic
+        if math.isnan(speed_cap):
+            s_vel[i] = max(v[i], 0.0)
+        else:
+            s_vel[i] = max(v[i] if v[i] <= speed_cap else 2.0 * speed_cap - v[i], 0.0)
+        # eq (15): u·Δt + u²/(2·a_brake) <= d_free, and the same for the rotation
+        good = (u * reaction + u * u / (2.0 * a_brake) <= d_free[i] + 1e-9) or kh < 0
+        if angular and kh >= 0:
+            wa = abs(w[i])
+            good = good and (wa * reaction + wa * wa / (2.0 * alpha) <= wa * t_free + 1e-9)
+        ok[i] = good and math.isfinite(s_clear[i]) and math.isfinite(s_vel[i])
+    return (
+        xs, ys, ths, cl, c0, min_cl, t_hit, d_free, t_dyn, min_dyn, h_dy, h_dx, h_psi, s_clear,
+        s_vel, ok,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def choose_kernel(scores, ok, weights, min_span):
+    """Min-max normalisation over U and the argmax of G = Σ weight·normalised term (eq 18).
+
+    ``scores`` (K, n) raw terms in the order of ``weights`` (K,) and ``min_span`` (K,); ``ok``
+    (n,) the admissible set U (not empty). The arithmetic and the summation order of
+    :func:`~baselines.local_controllers.objective.normalise` and the controller's weighted sum.
+
+    Returns:
+        The index of the best candidate (the first of equals) and the (K, n) normalised terms.
+    """
+    n_k, n = scores.shape
+    norm = np.zeros((n_k, n))
+    g = np.zeros(n)
+    for k in range(n_k):
+        lo, hi = math.inf, -math.inf
+        for i in range(n):
+            if ok[i]:
+                lo = min(lo, scores[k, i])
+                hi = max(hi, scores[k, i])
+        span = max(hi - lo, min_span[k])
+        if span > 1e-12:
+            for i in range(n):
+                if ok[i]:
+                    norm[k, i] = (scores[k, i] - lo) / span
+        for i in range(n):
+            g[i] = g[i] + weights[k] * norm[k, i] if k > 0 else weights[k] * norm[k, i]
+    best, top = -1, -math.inf
+    for i in range(n):
+        if ok[i] and (best < 0 or g[i] > top):
+            best, top = i, g[i]
+    return best, norm
 
 
 @njit(cache=True)
@@ -150,14 +356,85 @@ def crossings_kernel(x0, y0, xs, ys, a, b):
     return out
 
 
+def field_slope(values: NDArray[np.float32], resolution: float) -> float:
+    """A bound G on the slope of the bilinear field read :func:`_field` inside the field.
+
+    Between sample centres the read is bilinear, so |∂f/∂x| ≤ max |Δx sample| / resolution
+    (and the same in y), and |f(p) − f(q)| ≤ G·(|Δx| + |Δy|) with G the larger of the two;
+    beyond the outer centres the read is constant along the clamped axis. (Outside the field
+    it reads 0: the bound holds only between points inside.) A distance field gives G ≈ 1.
+    """
+    v = np.asarray(values, dtype=np.float64)
+    dx = float(np.abs(np.diff(v, axis=1)).max()) if v.shape[1] > 1 else 0.0
+    dy = float(np.abs(np.diff(v, axis=0)).max()) if v.shape[0] > 1 else 0.0
+    return max(dx, dy) / resolution * (1.0 + 1e-12)
+
+
+def probe_schedule(
+    probes: NDArray[np.float64], slope: float, resolution: float
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64], float]:
+    """The order in which the candidate kernel reads the edge probes, and what it may skip.
+
+    The probes of each edge (``Footprint.corners``: two runs of equal length) are read by
+    bisection: both ends (the corners) first, then the middle, the middles of the halves, and so
+    on. A
+    later probe p has two already handled parents a, b (the ends of its interval); the field
+    there is at least lb[a] − G·‖p − a‖·(|cos θ| + |sin θ|) (lb: the value read, or the bound
+    of a skipped probe; G of :func:`field_slope`; 1e-9 less against rounding), and when the
+    larger of the two bounds exceeds the pose's minimum so far, p cannot lower the minimum and
+    is skipped. The clearance is then exactly the one of reading every probe.
+
+    Args:
+        probes: (k, 2) probe offsets in the body frame, k even (front then rear edge).
+        slope: G of :func:`field_slope`.
+        resolution: field spacing, m (the margin kept to the field's border).
+
+    Returns:
+        The read order (k,), the parents (k, 2) (−1: always read), the slack G·distance
+        (k, 2), and the distance from the pose to the field's border beyond which every probe
+        lies inside the field.
+    """
+    k = probes.shape[0]
+    runs = [range(0, k // 2), range(k // 2, k)] if k >= 2 and k % 2 == 0 else [range(k)]
+    order: list[int] = []
+    par = np.full((k, 2), -1, dtype=np.int64)
+    slack = np.zeros((k, 2))
+    for run in runs:
+        idx = list(run)
+        if not idx:
+            continue
+        order.extend(dict.fromkeys((idx[0], idx[-1])))  # the corners: read always
+        spans = [(0, len(idx) - 1)]
+        while spans:
+            nxt = []
+            for lo, hi in spans:
+                if hi - lo < 2:
+                    continue
+                m = (lo + hi) // 2
+                p, a, b = idx[m], idx[lo], idx[hi]
+                order.append(p)
+                par[p] = (a, b)
+                for j, q in enumerate((a, b)):
+                    slack[p, j] = slope * float(np.hypot(*(probes[p] - probes[q])))
+                nxt += [(lo, m), (m, hi)]
+            spans = nxt
+    reach = float(np.hypot(probes[:, 0], probes[:, 1]).max()) + resolution if k else 0.0
+    return np.array(order, dtype=np.int64), par, slack, reach
+
+
 def warm_up() -> None:
-    """Compiles (or loads from the cache) both kernels with the argument types used."""
+    """Compiles (or loads from the cache) the kernels with the argument types used."""
     f = np.zeros(1)
     z2 = np.zeros((1, 2))
     vals = np.ones((4, 4), dtype=np.float32)
     rollout_clearance(0.0, 0.0, 0.0, f, f, f + 0.1, f, 0.3, z2, 0.4, 0.3, vals, 0.0, 0.0, 0.05,
                       z2, z2, 0.0, 0.0)  # fmt: skip
     crossings_kernel(0.0, 0.0, np.zeros((1, 1)), np.zeros((1, 1)), z2, z2 + 1.0)
+    order, par, slack, reach = probe_schedule(z2, 1.0, 0.05)
+    candidate_kernel(0.0, 0.0, 0.0, f, f, f + 0.1, f, 0.3, z2, 0.4, 0.3, vals, 0.0, 0.0, 0.05,
+                     z2, z2, 0.0, 0.0, order, par, slack, reach, 0.05, 1.0, 0.0, 1.0, 1.5,
+                     math.nan, 0.1, 1.0, 1.0, True)  # fmt: skip
+    choose_kernel(np.zeros((1, 1)), np.ones(1, dtype=np.bool_), np.ones(1), np.zeros(1))
 
 
 def as_float_field(values: NDArray[np.floating]) -> NDArray[np.float32]:

@@ -15,12 +15,15 @@ p + vel·t at each rollout sample, with a margin ``inflation + inflation_rate·t
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from acodwa_env.geometry import wrap_angles
 from acodwa_env.grid import DistanceField
 from acodwa_env.kinematics import unicycle_step
 from baselines.local_controllers import kernels
@@ -65,6 +68,31 @@ def last_free_time(t_hit: NDArray[np.float64], t: NDArray[np.float64]) -> NDArra
     return np.where(hit, np.interp(np.where(hit, t_hit, 0.0), t, prev), np.inf)
 
 
+@dataclass(frozen=True)
+class CandidateTerms:
+    """What :meth:`RolloutEvaluator.candidates` needs besides the rollouts.
+
+    Attributes:
+        target: heading target (x, y), world.
+        heading_margin: see :class:`~baselines.local_controllers.critics.HeadingCritic`, m.
+        c_max: clearance clip, m.
+        speed_cap: speed the velocity term rewards at most, m/s, or None.
+        reaction: the reaction time of eq (15) (the control period, or 0), s.
+        a_brake: braking deceleration, m/s².
+        alpha: angular acceleration limit, rad/s².
+        angular: also test the rotation condition of eq (15).
+    """
+
+    target: tuple[float, float]
+    heading_margin: float
+    c_max: float
+    speed_cap: float | None
+    reaction: float
+    a_brake: float
+    alpha: float
+    angular: bool
+
+
 class RolloutEvaluator:
     """Rolls candidates out and measures their clearance against the map and dynamic points.
 
@@ -93,6 +121,11 @@ class RolloutEvaluator:
         self._values = kernels.as_float_field(field.values)
         self._offsets = np.ascontiguousarray(footprint.offsets, dtype=np.float64)
         self._probes = np.ascontiguousarray(footprint.corners, dtype=np.float64)
+        self._origin = (float(field.origin[0]), float(field.origin[1]))
+        self._resolution = float(field.resolution)
+        self._schedule = kernels.probe_schedule(
+            self._probes, kernels.field_slope(self._values, self._resolution), self._resolution
+        )
 
     def __call__(
         self,
@@ -151,6 +184,56 @@ class RolloutEvaluator:
         t_dyn = self._first_hit(cdyn, c0d, self.dynamic_inflation)
         return Rollouts(v, w, self.t, x, y, th, (x0, y0, th0), clear, clear.min(axis=1), t_hit,
                         d_free, t_dyn, cdyn.min(axis=1), float(c0))  # fmt: skip
+
+    def candidates(
+        self,
+        pose: Sequence[float],
+        v: NDArray[np.float64],
+        w: NDArray[np.float64],
+        points: NDArray[np.float64],
+        velocities: NDArray[np.float64] | None,
+        terms: CandidateTerms,
+    ) -> tuple[Rollouts, dict[str, NDArray[np.float64]], NDArray[np.bool_]]:
+        """:meth:`__call__`, the critics and eq (15) in one kernel call (numba backend only).
+
+        Args:
+            pose: start (x, y, theta).
+            v: (n,) linear velocities.
+            w: (n,) angular velocities.
+            points: (p, 2) dynamic points.
+            velocities: (p, 2) their velocities, or None.
+            terms: what the critics and the admissibility test need.
+
+        Returns:
+            The :class:`Rollouts` (as :meth:`__call__`), the heading, clearance and velocity
+            scores (as the critics without a heading carrot) and U_a of eq (15) with the
+            finite-score test, each bit-identical to the numpy code they replace.
+        """
+        x0, y0, th0 = float(pose[0]), float(pose[1]), float(pose[2])
+        pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+        vel = (
+            np.zeros_like(pts)
+            if velocities is None
+            else np.ascontiguousarray(velocities, dtype=np.float64).reshape(-1, 2)
+        )
+        fp = self.footprint
+        reach = max(math.hypot(terms.target[0] - x0, terms.target[1] - y0) - terms.heading_margin,
+                    0.0)  # fmt: skip
+        cap = math.nan if terms.speed_cap is None else float(terms.speed_cap)
+        (x, y, th, clear, c0, min_cl, t_hit, d_free, t_dyn, min_dyn, h_dy, h_dx, h_psi, s_clear,
+         s_vel, ok) = kernels.candidate_kernel(
+            x0, y0, th0, v, w, self.t, self._offsets, fp.radius, self._probes, fp.half_length,
+            fp.half_width, self._values, self._origin[0], self._origin[1], self._resolution, pts,
+            vel, float(self.dynamic_inflation), float(self.inflation_rate), *self._schedule,
+            fp.inflation,
+            float(terms.target[0]), float(terms.target[1]), reach, terms.c_max, cap,
+            terms.reaction, terms.a_brake, terms.alpha, terms.angular,
+        )  # fmt: skip
+        r = Rollouts(v, w, self.t, x, y, th, (x0, y0, th0), clear, min_cl, t_hit, d_free, t_dyn,
+                     min_dyn, float(c0))  # fmt: skip
+        heading = np.pi - np.abs(wrap_angles(np.arctan2(h_dy, h_dx) - h_psi))
+        ok &= np.isfinite(heading)
+        return r, {"heading": heading, "clearance": s_clear, "velocity": s_vel}, ok
 
     def _first_hit(
         self, clear: NDArray[np.float64], c0: float, margin: float

@@ -1,0 +1,267 @@
+"""The DWA's candidate kernel against its reference: bit-identical scores, choices, episodes.
+
+``scoring="kernel"`` evaluates the candidates (rollouts, clearance with skipped probes, first
+contacts, critics, eq 15, the choice of eq 18) in numba kernels; ``scoring="reference"`` is the
+numpy critics and objective on the rollout kernel. Both must agree exactly, so that the kernel
+changes no trajectory.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import acodwa_env
+from acodwa_env.config import LidarConfig, RobotConfig
+from acodwa_env.errors import ConfigError
+from acodwa_env.grid import OccupancyGrid
+from acodwa_env.layouts import Layout
+from acodwa_env.policy import EpisodeContext
+from baselines.local_controllers import kernels
+from baselines.local_controllers.aco_weights import GapPheromoneWeights
+from baselines.local_controllers.critics import Footprint
+from baselines.local_controllers.dwa import DynamicWindowController
+from baselines.local_controllers.scan import process_scan, static_distance_field, synthetic_scan
+from baselines.registry import make_policy
+
+ANGLES = np.linspace(-math.pi, math.pi, 64, endpoint=False)
+ROLLOUT_FIELDS = (
+    "v", "w", "t", "x", "y", "theta", "clearance", "min_clearance", "t_hit", "d_free",
+    "t_hit_dynamic", "min_dynamic_clearance",
+)  # fmt: skip
+
+
+def _pair(**params) -> tuple[DynamicWindowController, DynamicWindowController]:
+    return (
+        DynamicWindowController(scoring="kernel", **params),
+        DynamicWindowController(scoring="reference", **params),
+    )
+
+
+def assert_same_candidates(fast, ref, args, weights=None) -> bool:
+    """Kernel and reference give equal rollouts, scores, U_a and choice; True if U_a ≠ ∅."""
+    r1, s1, ok1 = fast._candidates(*args)
+    r2, s2, ok2 = ref._candidates(*args)
+    for name in ROLLOUT_FIELDS:
+        a, b = getattr(r1, name), getattr(r2, name)
+        assert np.array_equal(a, b), f"rollouts.{name} differ"
+    assert r1.start == r2.start and r1.start_clearance == r2.start_clearance
+    assert list(s1) == list(s2)
+    for k in s1:
+        assert np.array_equal(s1[k], s2[k]), f"score {k} differs"
+    assert np.array_equal(ok1, ok2)
+    if not ok1.any():
+        return False
+    w = dict(fast.weights) if weights is None else weights
+    b1, n1 = fast._choose(s1, ok1, w)
+    b2, n2 = ref._choose(s2, ok2, w)
+    assert b1 == b2
+    for k in n1:
+        assert np.array_equal(n1[k], n2[k]), f"normalised {k} differs"
+    return True
+
+
+def _random_context(rng: np.random.Generator) -> EpisodeContext:
+    occ = np.zeros((12, 20), dtype=bool)
+    for _ in range(int(rng.integers(2, 6))):
+        x, y = int(rng.integers(0, 18)), int(rng.integers(0, 10))
+        occ[y : y + int(rng.integers(1, 3)), x : x + int(rng.integers(1, 5))] = True
+    occ[6, 4] = False
+    layout = Layout("random", OccupancyGrid(occ), np.zeros((0, 2), dtype=np.int64))
+    return EpisodeContext(
+        "robot_0", layout, (4.5, 6.5, 0.0), (18.5, 6.5), RobotConfig(), LidarConfig(n_rays=64),
+        ANGLES, 0.1, 0.3,
+    )  # fmt: skip
+
+
+def test_kernel_equals_the_reference_on_random_scenes():
+    rng = np.random.default_rng(7)
+    admissible = 0
+    for scene in range(60):
+        ctx = _random_context(rng)
+        params = {
+            "inflation_rate": float(rng.choice([0.0, 0.05])),
+            "dynamic_inflation": float(rng.choice([0.05, 0.1])),
+            "reaction": bool(rng.random() < 0.8),
+            "angular_admissibility": bool(rng.random() < 0.8),
+            "heading_margin": float(rng.uniform(0.2, 0.8)),
+        }
+        if scene % 3 == 0:
+            params["weights"] = {"velocity": 0.2, "heading": 0.5, "clearance": 0.3}
+        fast, ref = _pair(**params)
+        fast.reset(ctx)
+        ref.reset(ctx)
+        free = np.argwhere(~ctx.layout.grid.occupied)
+        for _ in range(5):
+            iy, ix = free[rng.integers(len(free))]
+            # near shelves too: the offset may put the footprint into contact
+            pose = (ix + rng.uniform(0, 1), iy + rng.uniform(0, 1), rng.uniform(-math.pi, math.pi))
+            circles = [
+                (pose[0] + rng.uniform(-2.5, 2.5), pose[1] + rng.uniform(-2.5, 2.5), 0.3)
+                for _ in range(int(rng.integers(0, 4)))
+            ]
+            ranges = synthetic_scan(ctx.layout.grid, pose, ANGLES, 5.0, circles or None)
+            scan = process_scan(ranges, ANGLES, pose, 5.0, static_distance_field(ctx.layout.grid))
+            n_dyn = len(scan.dynamic_points)
+            if n_dyn and rng.random() < 0.7:
+                scan = replace(scan, dynamic_velocities=rng.normal(0.0, 0.6, (n_dyn, 2)))
+            vel = (rng.uniform(0.0, 1.5), rng.uniform(-1.0, 1.0))
+            v, w = fast.sample(*vel)
+            target = (pose[0] + rng.uniform(-4, 4), pose[1] + rng.uniform(-4, 4))
+            cap = None if rng.random() < 0.3 else float(rng.uniform(0.1, 1.5))
+            args = (pose, v, w, scan, target, None, None, cap)
+            admissible += assert_same_candidates(fast, ref, args)
+            d1 = fast.compute(pose, vel, target, scan, speed_cap=cap)
+            d2 = ref.compute(pose, vel, target, scan, speed_cap=cap)
+            assert (d1.v, d1.w, d1.mode, d1.predicted_clearance) == (
+                d2.v, d2.w, d2.mode, d2.predicted_clearance
+            )  # fmt: skip
+            assert d1.breakdown == d2.breakdown and d1.weights == d2.weights
+    assert admissible > 200  # the choice itself was compared on most scenes
+
+
+def _smooth_field(rng, h, w):
+    yy, xx = np.mgrid[0:h, 0:w] * 0.05
+    f = 0.5 + 0.4 * np.sin(xx * rng.uniform(0.5, 3)) * np.cos(yy * rng.uniform(0.5, 3))
+    return kernels.as_float_field(f - rng.uniform(0.0, 0.6))
+
+
+def test_skipped_probes_never_change_a_clearance_even_at_the_field_border():
+    """The candidate kernel's clearances equal rollout_clearance's (every probe read) on smooth
+    and rough fields, with poses inside, at and beyond the field's border (it reads 0 outside,
+    where the slope bound does not hold)."""
+    rng = np.random.default_rng(3)
+    fp = Footprint(0.7, 0.5, 0.05, 3)
+    offsets, probes = np.ascontiguousarray(fp.offsets), np.ascontiguousarray(fp.corners)
+    t = np.arange(1, 21) * 0.1
+    skipped = 0
+    for trial in range(40):
+        vals = _smooth_field(rng, 60, 80)
+        if trial % 4 == 0:
+            vals = kernels.as_float_field(rng.normal(0.3, 0.3, (60, 80)))  # steep: G large
+        slope = kernels.field_slope(vals, 0.05)
+        schedule = kernels.probe_schedule(probes, slope, 0.05)
+        x0, y0 = rng.uniform(-0.5, 4.5), rng.uniform(-0.5, 3.5)  # the field is 4 x 3 m
+        v, w = rng.uniform(0, 1.5, 30), rng.uniform(-1.5, 1.5, 30)
+        w[:3] = 0.0
+        pts = rng.uniform(-1, 5, (int(rng.integers(0, 8)), 2))
+        pvel = rng.normal(0, 0.5, pts.shape)
+        common = (
+            x0, y0, rng.uniform(-3, 3), v, w, t, offsets, fp.radius, probes, fp.half_length,
+            fp.half_width, vals, 0.0, 0.0, 0.05, pts, pvel, 0.1, 0.05,
+        )  # fmt: skip
+        ref = kernels.rollout_clearance(*common)
+        out = kernels.candidate_kernel(
+            *common, *schedule, fp.inflation, 1.0, 1.0, 0.5, 1.5, math.nan, 0.1, 2.5, 3.0, True
+        )
+        for a, b in zip(out[:5], (*ref[:4], ref[5]), strict=True):
+            assert np.array_equal(a, b)
+        assert np.array_equal(out[9], ref[4].min(axis=1))  # the dynamic clearance
+        skipped += int(slope < 2.0)
+    assert skipped > 20
+
+
+def test_probe_schedule_reads_every_probe_after_its_parents():
+    probes = Footprint(0.7, 0.5, 0.05, 3).corners
+    order, par, slack, reach = kernels.probe_schedule(probes, 1.0, 0.05)
+    assert sorted(order.tolist()) == list(range(len(probes)))
+    seen: set[int] = set()
+    for p in order.tolist():
+        if par[p, 0] >= 0:
+            assert {int(par[p, 0]), int(par[p, 1])} <= seen
+            assert slack[p, 0] == pytest.approx(np.hypot(*(probes[p] - probes[par[p, 0]])))
+        seen.add(p)
+    assert (par[[0, 12, 13, 25], 0] == -1).all()  # the corners are always read
+    assert reach == pytest.approx(math.hypot(0.4, 0.3) + 0.05)
+
+
+def test_field_slope_bounds_the_bilinear_read():
+    grid = OccupancyGrid(np.random.default_rng(0).random((10, 14)) < 0.25)
+    field = static_distance_field(grid, 0.05, signed=True)
+    vals = kernels.as_float_field(field.values)
+    slope = kernels.field_slope(vals, field.resolution)
+    assert 0.99 < slope < 1.01  # a distance field
+    rng = np.random.default_rng(1)
+    ox, oy = float(field.origin[0]), float(field.origin[1])
+    for _ in range(3000):
+        p = rng.uniform([ox, oy], [ox + 16.0, oy + 12.0])  # the field: 16 x 12 m
+        q = np.clip(p + rng.normal(0, 0.3, 2), [ox, oy], [ox + 15.999, oy + 11.999])
+        fp_, fq = (kernels._field(vals, ox, oy, 0.05, *z) for z in (p, q))
+        assert abs(fp_ - fq) <= slope * float(np.abs(p - q).sum()) + 1e-9
+
+
+def test_scoring_is_checked():
+    with pytest.raises(ConfigError, match="scoring"):
+        DynamicWindowController(scoring="fast")
+
+
+def _episode(scoring: str, steps: int, record: list | None = None):
+    env = acodwa_env.parallel_env("paper_multi", n_robots=4, max_cycles=steps)
+    obs, _ = env.reset(seed=1000)
+    pols = {}
+    for i, a in enumerate(env.agents):
+        pols[a] = make_policy("aco_dwa", **{"local_controller.params.scoring": scoring})
+        pols[a].reset(env.unwrapped.episode_context(a), seed=i)
+    if record is not None:  # log what robot_0's controller evaluates
+        ctl = pols["robot_0"].local
+        inner = ctl._candidates
+
+        def logged(*args):
+            record.append((args, ctl))
+            return inner(*args)
+
+        ctl._candidates = logged
+    poses, actions_log = [], []
+    while env.agents:
+        actions = {a: pols[a].act(obs[a]) for a in env.agents}
+        actions_log.append(np.array([actions[a] for a in sorted(actions)]))
+        obs, _, _, _, infos = env.step(actions)
+        poses.append(np.array([infos[a]["pose"] for a in sorted(infos)]))
+    return np.array(poses), np.array(actions_log), pols
+
+
+def test_a_paper_site_episode_is_identical_with_the_kernel_and_the_reference():
+    record: list = []
+    poses_k, act_k, pols = _episode("kernel", 200, record)
+    poses_r, act_r, _ = _episode("reference", 200)
+    assert np.array_equal(act_k, act_r)
+    assert np.array_equal(poses_k, poses_r)
+    assert np.abs(poses_k[-1] - poses_k[0]).max() > 1.0  # the robots went somewhere
+    # the logged decisions of robot_0, replayed: every candidate score equal
+    assert len(record) >= 190
+    ctx = pols["robot_0"].context
+    fast, ref = (
+        make_policy("aco_dwa", **{"local_controller.params.scoring": s}).local
+        for s in ("kernel", "reference")
+    )
+    fast.reset(ctx)
+    ref.reset(ctx)
+    chosen = sum(assert_same_candidates(fast, ref, args) for args, _ in record[:200])
+    assert chosen > 100
+
+
+def test_the_adapter_path_is_identical_too():
+    """ACO-DWA with dynamic_ttc, dynamic_brake and the clearance floor on (aco_dwa.yaml)."""
+    rng = np.random.default_rng(11)
+    ctx = _random_context(rng)
+    params = {"dynamic_ttc": 1.5, "dynamic_brake": True, "clearance_floor": 0.02}
+    fast = DynamicWindowController(scoring="kernel", weight_adapter=GapPheromoneWeights(), **params)
+    ref = DynamicWindowController(
+        scoring="reference", weight_adapter=GapPheromoneWeights(), **params
+    )
+    fast.reset(ctx)
+    ref.reset(ctx)
+    pose, vel = (4.5, 6.5, 0.0), (0.6, 0.0)
+    for _ in range(80):
+        circles = [(pose[0] + 1.5, pose[1] + rng.uniform(-0.8, 0.8), 0.3)]
+        ranges = synthetic_scan(ctx.layout.grid, pose, ANGLES, 5.0, circles)
+        scan = process_scan(ranges, ANGLES, pose, 5.0, static_distance_field(ctx.layout.grid))
+        d1 = fast.compute(pose, vel, (18.5, 6.5), scan)
+        d2 = ref.compute(pose, vel, (18.5, 6.5), scan)
+        assert (d1.v, d1.w, d1.mode, d1.weights) == (d2.v, d2.w, d2.mode, d2.weights)
+        th = pose[2] + d1.w * 0.1
+        pose = (pose[0] + d1.v * 0.1 * math.cos(th), pose[1] + d1.v * 0.1 * math.sin(th), th)
+        vel = (d1.v, d1.w)
