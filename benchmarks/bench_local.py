@@ -1,12 +1,22 @@
-"""Times DWA / ACO-DWA decisions and a whole ``NavigationPolicy.act`` in a dense scene.
+"""Times DWA / ACO-DWA decisions and a whole ``NavigationPolicy.act`` against their floor.
 
-Run: ``.venv/bin/python benchmarks/bench_local.py [--repeats 300]``. The scene is the paper layout
-(30 x 30 m, 1 m cells) with the robot at an aisle crossing, four other robots around it, and a
-64-ray 360° 5 m lidar simulated by :func:`baselines.local_controllers.scan.synthetic_scan`.
-Default sampling (9 x 21 candidates, 2 s at 0.1 s). Medians of single calls (scan processing
-included), single thread, of wall time (``perf_counter``) and CPU time (``process_time``: the
-machine may be shared, CPU time is what the process itself spent). The numba kernels are
-compiled (or loaded from the cache) before timing.
+Run: ``.venv/bin/python benchmarks/bench_local.py [--repeats 300] [--compile]``. The scene is the
+paper layout (30 x 30 m, 1 m cells) with the robot at an aisle crossing, four other robots around
+it, and a 64-ray 360° 5 m lidar simulated by
+:func:`baselines.local_controllers.scan.synthetic_scan`. Default sampling (9 x 21 candidates,
+2 s at 0.1 s). In one run, the calls taken in turn so that they share the machine's load:
+
+- the decisions (scan processing included) with the candidate kernel (``scoring="kernel"``, the
+  default) and with the reference (``scoring="reference"``: the numpy critics and objective on
+  the rollout kernel, the implementation before the candidate kernel);
+- ``NavigationPolicy.act`` of ``aco_dwa`` (its own lidar processing, tracking, path look-ahead
+  and speed cap), both ways;
+- the floor: :func:`floor_kernel`, a minimal numba kernel doing the same arcs, field reads and
+  dynamic-point distances for every candidate and sample, and nothing else.
+
+Medians of single calls of wall time (``perf_counter``) and CPU time (``process_time``), each
+call warmed up 5 times first (compilation or the cache load, the first decisions). With
+``--compile`` the kernels' compile time is measured in a fresh process with an empty cache.
 """
 
 from __future__ import annotations
@@ -16,14 +26,20 @@ import math
 import os
 import platform
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
+from collections.abc import Callable
 
 import numpy as np
+from numba import njit
 
 from acodwa_env.config import LidarConfig, RobotConfig
 from acodwa_env.kinematics import unicycle_step
 from acodwa_env.layouts import load_layout
 from acodwa_env.policy import EpisodeContext
+from baselines.local_controllers import kernels
 from baselines.local_controllers.aco_weights import GapPheromoneWeights
 from baselines.local_controllers.dwa import DynamicWindowController
 from baselines.local_controllers.scan import process_scan, static_distance_field, synthetic_scan
@@ -93,21 +109,80 @@ def python_dwa(ctrl: DynamicWindowController, pose, velocity, target, scan) -> t
     return best[0], best[1]
 
 
-def median_ms(fn, repeats: int) -> tuple[float, float]:
-    """Median wall and CPU milliseconds of ``repeats`` calls (after one warm-up call)."""
-    fn()
-    wall, cpu = [], []
+@njit(cache=True)
+def floor_kernel(x0, y0, th0, v, w, t, offsets, radius, probes, values, ox, oy, res, pts, hl, hw):
+    """The floor: the same arcs and field reads as the DWA, the minimum clearance, its argmax.
+
+    Every candidate, every sample: the constant-(v, ω) arc, the footprint's circles and edge
+    probes read bilinearly from the distance field, the exact rectangle distance to every
+    dynamic point; no first contacts, critics, admissibility or skipped reads.
+    """
+    best, top = 0, -math.inf
+    s0, c0 = math.sin(th0), math.cos(th0)
+    for i in range(v.size):
+        m = math.inf
+        for k in range(t.size):
+            th = th0 + w[i] * t[k]
+            c, s = math.cos(th), math.sin(th)
+            if abs(w[i]) < 1e-6:
+                x = x0 + v[i] * t[k] * math.cos(th0 + 0.5 * w[i] * t[k])
+                y = y0 + v[i] * t[k] * math.sin(th0 + 0.5 * w[i] * t[k])
+            else:
+                x = x0 + v[i] / w[i] * (s - s0)
+                y = y0 - v[i] / w[i] * (c - c0)
+            for o in range(offsets.size):
+                q = kernels._field(values, ox, oy, res, x + offsets[o] * c, y + offsets[o] * s)
+                m = min(m, q - radius)
+            for p in range(probes.shape[0]):
+                bx, by = probes[p, 0], probes[p, 1]
+                q = kernels._field(values, ox, oy, res, x + bx * c - by * s, y + bx * s + by * c)
+                m = min(m, q)
+            for p in range(pts.shape[0]):
+                dx, dy = pts[p, 0] - x, pts[p, 1] - y
+                ax = abs(dx * c + dy * s) - hl
+                ay = abs(dy * c - dx * s) - hw
+                d = math.hypot(max(ax, 0.0), max(ay, 0.0)) + min(max(ax, ay), 0.0)
+                m = min(m, d)
+        if m > top:
+            best, top = i, m
+    return best
+
+
+def floor_call(ctrl: DynamicWindowController, scan) -> Callable[[], object]:
+    """The floor kernel on the controller's own candidates, footprint, field and scan."""
+    v, w = ctrl.sample(1.0, 0.2)
+    ev = ctrl._evaluator()
+    fp, pts = ctrl.footprint, np.ascontiguousarray(scan.dynamic_points, dtype=np.float64)
+    vals, offsets = kernels.as_float_field(ctrl.field.values), np.ascontiguousarray(fp.offsets)
+    probes = np.ascontiguousarray(fp.corners)
+    ox, oy, res = float(ctrl.field.origin[0]), float(ctrl.field.origin[1]), ctrl.field.resolution
+    args = (*POSE, v, w, ev.t, offsets, fp.radius, probes, vals, ox, oy, float(res), pts,
+            fp.half_length, fp.half_width)  # fmt: skip
+    return lambda: floor_kernel(*args)
+
+
+def interleaved(calls: dict[str, Callable[[], object]], repeats: int) -> dict[str, tuple]:
+    """Median wall and CPU ms of each call, the calls taken in turn (the same load for all).
+
+    Every call runs 5 times untimed first (compilation, caches, the first decisions).
+    """
+    for fn in calls.values():
+        for _ in range(5):
+            fn()
+    wall: dict[str, list[float]] = {k: [] for k in calls}
+    cpu: dict[str, list[float]] = {k: [] for k in calls}
     for _ in range(repeats):
-        t0, c0 = time.perf_counter(), time.process_time()
-        fn()
-        cpu.append(time.process_time() - c0)
-        wall.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(wall), 1e3 * statistics.median(cpu)
+        for k, fn in calls.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            fn()
+            cpu[k].append(time.process_time() - c0)
+            wall[k].append(time.perf_counter() - t0)
+    return {k: (1e3 * statistics.median(wall[k]), 1e3 * statistics.median(cpu[k])) for k in calls}
 
 
-def policy_act(name: str, ctx: EpisodeContext, ranges: np.ndarray, repeats: int):
-    """Median wall/CPU ms of ``make_policy(name).act`` on the scene (global planning excluded)."""
-    pol = make_policy(name)
+def policy_act(name: str, ctx: EpisodeContext, ranges: np.ndarray, scoring: str):
+    """``make_policy(name).act`` on the scene (global planning excluded), as a call."""
+    pol = make_policy(name, **{"local_controller.params.scoring": scoring})
     pol.reset(ctx, seed=0)
     c, s = math.cos(POSE[2]), math.sin(POSE[2])
     d = np.subtract(ctx.goal, POSE[:2])
@@ -117,12 +192,28 @@ def policy_act(name: str, ctx: EpisodeContext, ranges: np.ndarray, repeats: int)
         "velocity": np.array([1.0, 0.2], np.float32),
         "lidar": ranges.astype(np.float32),
     }
-    return median_ms(lambda: pol.act(obs), repeats)
+    return lambda: pol.act(obs)
+
+
+def compile_seconds() -> tuple[float, float]:
+    """Seconds to compile the DWA kernels in a fresh process (empty cache), then to load them."""
+    code = (
+        "import time; t = time.perf_counter(); "
+        "from baselines.local_controllers import kernels; kernels.warm_up(); "
+        "print(time.perf_counter() - t)"
+    )
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        run = [sys.executable, "-c", code]
+        out = [float(subprocess.run(run, env=env, capture_output=True, text=True,
+                                    check=True).stdout) for _ in range(2)]  # fmt: skip
+    return out[0], out[1]
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=300)
+    ap.add_argument("--compile", action="store_true", help="also time the kernels' compilation")
     args = ap.parse_args()
     layout = load_layout("paper_30x30")
     ctx = EpisodeContext(
@@ -131,47 +222,80 @@ def main() -> None:
     )  # fmt: skip
     field = static_distance_field(layout.grid)
     ranges = synthetic_scan(layout.grid, POSE, ANGLES, 5.0, OTHERS)
-    dwa = DynamicWindowController()
-    dwa.reset(ctx)
-    adapter = GapPheromoneWeights()
-    aco = DynamicWindowController(weight_adapter=adapter)
-    aco.reset(ctx)
-
-    def decide(ctrl: DynamicWindowController):
-        scan = process_scan(ranges, ANGLES, POSE, 5.0, field)
-        return ctrl.compute(POSE, (1.0, 0.2), TARGET, scan)
-
+    scan = process_scan(ranges, ANGLES, POSE, 5.0, field)
+    ctrls: dict[str, DynamicWindowController] = {}
+    for label, adapter in (("DWA", False), ("ACO-DWA", True)):
+        for scoring in ("kernel", "reference"):
+            c = DynamicWindowController(
+                scoring=scoring, weight_adapter=GapPheromoneWeights() if adapter else None
+            )
+            c.reset(ctx)
+            ctrls[f"{label} {scoring}"] = c
     np_dwa = DynamicWindowController(backend="numpy")
     np_dwa.reset(ctx)
-    np_aco = DynamicWindowController(backend="numpy", weight_adapter=GapPheromoneWeights())
-    np_aco.reset(ctx)
-    scan = process_scan(ranges, ANGLES, POSE, 5.0, field)
-    rows = [
-        ("DWA, numba kernel (default)", median_ms(lambda: decide(dwa), args.repeats)),
-        ("ACO-DWA (DWA + gap weights), numba", median_ms(lambda: decide(aco), args.repeats)),
-        ("DWA, numpy reference", median_ms(lambda: decide(np_dwa), args.repeats)),
-        ("ACO-DWA, numpy reference", median_ms(lambda: decide(np_aco), args.repeats)),
-    ]  # fmt: skip
-    for name in ("aco_dwa", "astar_dwa"):
-        rows.append(
-            (f"NavigationPolicy.act, {name} (lidar)", policy_act(name, ctx, ranges, args.repeats))
-        )
-    t_py = median_ms(lambda: python_dwa(dwa, POSE, (1.0, 0.2), TARGET, scan), 3)
-    rows.append(("DWA rollout + scoring, plain Python loops", t_py))
-    d = decide(aco)
+
+    def decide(ctrl: DynamicWindowController) -> Callable[[], object]:
+        def call():
+            sc = process_scan(ranges, ANGLES, POSE, 5.0, field)
+            return ctrl.compute(POSE, (1.0, 0.2), TARGET, sc)
+
+        return call
+
+    calls = {k: decide(c) for k, c in ctrls.items()}
+    calls["floor"] = floor_call(ctrls["DWA kernel"], scan)
+    for scoring in ("kernel", "reference"):
+        calls[f"act {scoring}"] = policy_act("aco_dwa", ctx, ranges, scoring)
+    calls["DWA numpy backend"] = decide(np_dwa)
+    res = interleaved(calls, args.repeats)
+    t_py = 1e3 * min(
+        timeit_once(lambda: python_dwa(ctrls["DWA kernel"], POSE, (1.0, 0.2), TARGET, scan))
+        for _ in range(3)
+    )
+    adapter = ctrls["ACO-DWA kernel"].weight_adapter
+    assert isinstance(adapter, GapPheromoneWeights)
     print(f"scene: {len(scan.dynamic_points)} dynamic points, K={adapter.k}, dense={adapter.dense}")
     print(
         f"machine: {platform.processor() or platform.machine()}, "
         f"Python {platform.python_version()}, "
-        f"load average {os.getloadavg()[0]:.1f} ({os.cpu_count()} cores)"
+        f"load average {os.getloadavg()[0]:.1f} ({os.cpu_count()} cores), "
+        f"{args.repeats} interleaved rounds"
     )
-    print("| call (9 x 21 candidates, T = 2 s) | median wall ms | median CPU ms |")
-    print("|---|---|---|")
-    for label, (w, c) in rows:
-        print(f"| {label} | {w:.3f} | {c:.3f} |")
-    print(f"| ratio plain Python / numba DWA | {t_py[0] / rows[0][1][0]:.0f}x | "
-          f"{t_py[1] / max(rows[0][1][1], 1e-9):.0f}x |")  # fmt: skip
+    floor = res["floor"][0]
+    print(f"floor (rollout + field reads + dynamic points, every probe): {floor:.3f} ms wall, "
+          f"{res['floor'][1]:.3f} ms CPU")  # fmt: skip
+    print("| call (9 x 21 candidates, T = 2 s) | target ms | median wall ms | / floor | "
+          "reference wall ms | / floor | reference / kernel |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|")
+    for label, key, target in (
+        ("DWA decision", "DWA", 0.25),
+        ("ACO-DWA decision", "ACO-DWA", 0.35),
+        ("NavigationPolicy.act, aco_dwa (lidar)", "act", 0.5),
+    ):
+        k, r = res[f"{key} kernel"][0], res[f"{key} reference"][0]
+        print(f"| {label} | {target} | {k:.3f} | {k / floor:.2f} | {r:.3f} | {r / floor:.2f} | "
+              f"{r / k:.2f}x |")  # fmt: skip
+    print(f"| DWA, numpy backend | | {res['DWA numpy backend'][0]:.3f} | "
+          f"{res['DWA numpy backend'][0] / floor:.1f} | | | |")  # fmt: skip
+    print(f"| DWA rollout + scoring, plain Python loops | | {t_py:.1f} | {t_py / floor:.0f} |"
+          " | | |")  # fmt: skip
+    print("CPU ms (kernel / reference): " + ", ".join(
+        f"{key} {res[f'{key} kernel'][1]:.3f} / {res[f'{key} reference'][1]:.3f}"
+        for key in ("DWA", "ACO-DWA", "act")
+    ))  # fmt: skip
+    d = ctrls["ACO-DWA kernel"].last
+    assert d is not None
     print(f"ACO-DWA chose v={d.v:.2f} w={d.w:.2f}, weights={d.weights}")
+    if args.compile:
+        cold, warm = compile_seconds()
+        print(f"kernel compilation: {cold:.1f} s in a fresh process with an empty cache, "
+              f"{warm:.2f} s loading from the cache")  # fmt: skip
+
+
+def timeit_once(fn: Callable[[], object]) -> float:
+    """Wall seconds of one call."""
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
 
 
 if __name__ == "__main__":

@@ -193,6 +193,16 @@ def test_field_slope_bounds_the_bilinear_read():
         assert abs(fp_ - fq) <= slope * float(np.abs(p - q).sum()) + 1e-9
 
 
+def test_candidate_grid_equals_numpy_linspace():
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        n_v, n_w = int(rng.integers(1, 12)), int(rng.integers(1, 25))
+        fast, ref = _pair(n_v=n_v, n_w=n_w)
+        vel = (float(rng.uniform(-0.5, 2.5)), float(rng.choice([0.0, rng.uniform(-2, 2)])))
+        for a, b in zip(fast.sample(*vel), ref.sample(*vel), strict=True):
+            assert np.array_equal(a, b) and a.dtype == b.dtype and a.shape == b.shape
+
+
 def test_scoring_is_checked():
     with pytest.raises(ConfigError, match="scoring"):
         DynamicWindowController(scoring="fast")

@@ -106,7 +106,7 @@ def field_at(field: DistanceField, x: NDArray[np.float64], y: NDArray[np.float64
     readable reference of the numba kernel's ``_field``.
     """
     x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
-    v = np.asarray(field.values, dtype=np.float64)
+    v = field.values  # gathered, then widened to float64 (exact; widening all costs ~1 ms)
     h, w = v.shape
     ox, oy, res = float(field.origin[0]), float(field.origin[1]), float(field.resolution)
     inside = (x >= ox) & (y >= oy) & (np.floor((x - ox) / res) < w) & (np.floor((y - oy) / res) < h)
@@ -115,8 +115,9 @@ def field_at(field: DistanceField, x: NDArray[np.float64], y: NDArray[np.float64
     tx, ty = fx - ix, fy - iy
     x0, x1 = np.clip(ix, 0, w - 1).astype(np.int64), np.clip(ix + 1, 0, w - 1).astype(np.int64)
     y0, y1 = np.clip(iy, 0, h - 1).astype(np.int64), np.clip(iy + 1, 0, h - 1).astype(np.int64)
-    bottom = (1.0 - tx) * v[y0, x0] + tx * v[y0, x1]
-    top = (1.0 - tx) * v[y1, x0] + tx * v[y1, x1]
+    f64 = np.float64
+    bottom = (1.0 - tx) * v[y0, x0].astype(f64) + tx * v[y0, x1].astype(f64)
+    top = (1.0 - tx) * v[y1, x0].astype(f64) + tx * v[y1, x1].astype(f64)
     return np.where(inside, (1.0 - ty) * bottom + ty * top, 0.0)
 
 

@@ -279,8 +279,14 @@ class DynamicWindowController:
         return v_lo, v_hi, w_lo, w_hi
 
     def sample(self, v_c: float, w_c: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """The n_v × n_ω candidate grid, flattened row-major (u major)."""
+        """The n_v × n_ω candidate grid, flattened row-major (u major).
+
+        ``scoring="kernel"``: :func:`~baselines.local_controllers.kernels.grid_kernel`, the same
+        values as the numpy code below.
+        """
         v_lo, v_hi, w_lo, w_hi = self.window(v_c, w_c)
+        if self.scoring == "kernel":
+            return kernels.grid_kernel(v_lo, v_hi, w_lo, w_hi, self.n_v, self.n_w, float(w_c))
         vs = np.linspace(v_lo, v_hi, self.n_v) if self.n_v > 1 else np.array([v_hi])
         ws = np.linspace(w_lo, w_hi, self.n_w) if self.n_w > 1 else np.array([w_c])
         if self.n_w > 1 and w_lo < 0.0 < w_hi:  # keep an exactly straight candidate

@@ -297,6 +297,41 @@ def candidate_kernel(
     )  # fmt: skip
 
 
+@njit(cache=True, inline="always")
+def _linspace(lo, hi, n):
+    # numpy's linspace: i·step + lo with step = (hi − lo)/(n − 1), the last value hi itself
+    out = np.empty(n)
+    step = (hi - lo) / (n - 1)
+    for i in range(n):
+        out[i] = (i / (n - 1)) * (hi - lo) + lo if step == 0.0 else i * step + lo
+    out[n - 1] = hi
+    return out
+
+
+@njit(cache=True)
+def grid_kernel(v_lo, v_hi, w_lo, w_hi, n_v, n_w, w_c):
+    """The n_v × n_ω candidate grid (u major), as ``DynamicWindowController.sample`` builds it.
+
+    Linearly spaced samples of the window (numpy's linspace arithmetic; v_hi alone for one
+    sample, ω_c for one ω sample), the ω sample nearest 0 set to exactly 0 when the window
+    straddles it.
+    """
+    vs = _linspace(v_lo, v_hi, n_v) if n_v > 1 else np.array([v_hi])
+    ws = _linspace(w_lo, w_hi, n_w) if n_w > 1 else np.array([w_c])
+    if n_w > 1 and w_lo < 0.0 < w_hi:
+        k = 0
+        for j in range(n_w):
+            if abs(ws[j]) < abs(ws[k]):
+                k = j
+        ws[k] = 0.0
+    v = np.empty(n_v * n_w)
+    w = np.empty(n_v * n_w)
+    for i in range(n_v):
+        for j in range(n_w):
+            v[i * n_w + j], w[i * n_w + j] = vs[i], ws[j]
+    return v, w
+
+
 @njit(cache=True)
 def choose_kernel(scores, ok, weights, min_span):
     """Min-max normalisation over U and the argmax of G = Σ weight·normalised term (eq 18).
@@ -435,6 +470,7 @@ def warm_up() -> None:
                      z2, z2, 0.0, 0.0, order, par, slack, reach, 0.05, 1.0, 0.0, 1.0, 1.5,
                      math.nan, 0.1, 1.0, 1.0, True)  # fmt: skip
     choose_kernel(np.zeros((1, 1)), np.ones(1, dtype=np.bool_), np.ones(1), np.zeros(1))
+    grid_kernel(0.0, 1.0, -1.0, 1.0, 2, 3, 0.0)
 
 
 def as_float_field(values: NDArray[np.floating]) -> NDArray[np.float32]:
