@@ -182,7 +182,9 @@ def interleaved(calls: dict[str, Callable[[], object]], repeats: int) -> dict[st
 
 def policy_act(name: str, ctx: EpisodeContext, ranges: np.ndarray, scoring: str):
     """``make_policy(name).act`` on the scene (global planning excluded), as a call."""
-    pol = make_policy(name, **{"local_controller.params.scoring": scoring})
+    pol = make_policy(
+        name, **{"local_controller.params.scoring": scoring, "weights.params.backend": scoring}
+    )
     pol.reset(ctx, seed=0)
     c, s = math.cos(POSE[2]), math.sin(POSE[2])
     d = np.subtract(ctx.goal, POSE[:2])
@@ -226,9 +228,8 @@ def main() -> None:
     ctrls: dict[str, DynamicWindowController] = {}
     for label, adapter in (("DWA", False), ("ACO-DWA", True)):
         for scoring in ("kernel", "reference"):
-            c = DynamicWindowController(
-                scoring=scoring, weight_adapter=GapPheromoneWeights() if adapter else None
-            )
+            gap = GapPheromoneWeights(backend=scoring) if adapter else None
+            c = DynamicWindowController(scoring=scoring, weight_adapter=gap)
             c.reset(ctx)
             ctrls[f"{label} {scoring}"] = c
     np_dwa = DynamicWindowController(backend="numpy")

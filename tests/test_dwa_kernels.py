@@ -18,7 +18,7 @@ import acodwa_env
 from acodwa_env.config import LidarConfig, RobotConfig
 from acodwa_env.errors import ConfigError
 from acodwa_env.grid import OccupancyGrid
-from acodwa_env.layouts import Layout
+from acodwa_env.layouts import Layout, load_layout
 from acodwa_env.policy import EpisodeContext
 from baselines.local_controllers import kernels
 from baselines.local_controllers.aco_weights import GapPheromoneWeights
@@ -208,12 +208,20 @@ def test_scoring_is_checked():
         DynamicWindowController(scoring="fast")
 
 
+def _policy(scoring: str):
+    backend = "kernel" if scoring == "kernel" else "reference"
+    return make_policy(
+        "aco_dwa",
+        **{"local_controller.params.scoring": scoring, "weights.params.backend": backend},
+    )
+
+
 def _episode(scoring: str, steps: int, record: list | None = None):
     env = acodwa_env.parallel_env("paper_multi", n_robots=4, max_cycles=steps)
     obs, _ = env.reset(seed=1000)
     pols = {}
     for i, a in enumerate(env.agents):
-        pols[a] = make_policy("aco_dwa", **{"local_controller.params.scoring": scoring})
+        pols[a] = _policy(scoring)
         pols[a].reset(env.unwrapped.episode_context(a), seed=i)
     if record is not None:  # log what robot_0's controller evaluates
         ctl = pols["robot_0"].local
@@ -243,10 +251,7 @@ def test_a_paper_site_episode_is_identical_with_the_kernel_and_the_reference():
     # the logged decisions of robot_0, replayed: every candidate score equal
     assert len(record) >= 190
     ctx = pols["robot_0"].context
-    fast, ref = (
-        make_policy("aco_dwa", **{"local_controller.params.scoring": s}).local
-        for s in ("kernel", "reference")
-    )
+    fast, ref = (_policy(s).local for s in ("kernel", "reference"))
     fast.reset(ctx)
     ref.reset(ctx)
     chosen = sum(assert_same_candidates(fast, ref, args) for args, _ in record[:200])
@@ -256,22 +261,30 @@ def test_a_paper_site_episode_is_identical_with_the_kernel_and_the_reference():
 def test_the_adapter_path_is_identical_too():
     """ACO-DWA with dynamic_ttc, dynamic_brake and the clearance floor on (aco_dwa.yaml)."""
     rng = np.random.default_rng(11)
-    ctx = _random_context(rng)
+    layout = load_layout("paper_30x30")  # aisles and shelf blocks: dense areas, gaps
+    ctx = EpisodeContext(
+        "robot_0", layout, (8.0, 9.0, 0.3), (29.5, 29.5), RobotConfig(), LidarConfig(n_rays=64),
+        ANGLES, 0.1, 0.3,
+    )  # fmt: skip
     params = {"dynamic_ttc": 1.5, "dynamic_brake": True, "clearance_floor": 0.02}
     fast = DynamicWindowController(scoring="kernel", weight_adapter=GapPheromoneWeights(), **params)
-    ref = DynamicWindowController(
-        scoring="reference", weight_adapter=GapPheromoneWeights(), **params
-    )
+    slow = GapPheromoneWeights(backend="reference")
+    ref = DynamicWindowController(scoring="reference", weight_adapter=slow, **params)
     fast.reset(ctx)
     ref.reset(ctx)
-    pose, vel = (4.5, 6.5, 0.0), (0.6, 0.0)
+    pose, vel = (8.0, 9.0, 0.3), (0.6, 0.0)
+    dense = 0
     for _ in range(80):
-        circles = [(pose[0] + 1.5, pose[1] + rng.uniform(-0.8, 0.8), 0.3)]
+        circles = [(pose[0] + rng.uniform(1.2, 2.0), pose[1] + rng.uniform(-1.0, 1.0), 0.3)
+                   for _ in range(2)]  # fmt: skip
         ranges = synthetic_scan(ctx.layout.grid, pose, ANGLES, 5.0, circles)
         scan = process_scan(ranges, ANGLES, pose, 5.0, static_distance_field(ctx.layout.grid))
-        d1 = fast.compute(pose, vel, (18.5, 6.5), scan)
-        d2 = ref.compute(pose, vel, (18.5, 6.5), scan)
+        d1 = fast.compute(pose, vel, (12.0, 9.5), scan)
+        d2 = ref.compute(pose, vel, (12.0, 9.5), scan)
         assert (d1.v, d1.w, d1.mode, d1.weights) == (d2.v, d2.w, d2.mode, d2.weights)
+        assert fast.weight_adapter.pheromone == slow.pheromone
+        dense += bool(slow.gaps)
         th = pose[2] + d1.w * 0.1
         pose = (pose[0] + d1.v * 0.1 * math.cos(th), pose[1] + d1.v * 0.1 * math.sin(th), th)
         vel = (d1.v, d1.w)
+    assert dense > 10  # gaps were found and pheromone deposited

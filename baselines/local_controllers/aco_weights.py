@@ -35,7 +35,7 @@ from acodwa_env.grid import OccupancyGrid
 from acodwa_env.kinematics import DriveLimits
 from acodwa_env.policy import EpisodeContext
 from baselines.local_controllers.critics import Rollouts
-from baselines.local_controllers.kernels import crossings_kernel
+from baselines.local_controllers.kernels import crossings_kernel, gap_deposit_kernel
 from baselines.local_controllers.scan import Obstacle, Scan, cluster_obstacles
 
 TERMS = ("heading", "clearance", "velocity")
@@ -218,6 +218,8 @@ class GapPheromoneWeights:
         fov: sensing window centred on the heading, rad.
         jump: range jump that separates clusters, metres.
         dynamic_quantum: quantisation of dynamic obstacle identities, metres.
+        backend: ``"kernel"`` (Step 5's crossings in one numba call) or ``"reference"`` (the
+            numpy code); both deposit the same pheromone.
     """
 
     def __init__(
@@ -238,7 +240,11 @@ class GapPheromoneWeights:
         fov: float = math.pi,
         jump: float = 0.3,
         dynamic_quantum: float = 1.0,
+        backend: str = "kernel",
     ) -> None:
+        if backend not in ("kernel", "reference"):
+            raise ConfigError(f"backend must be 'kernel' or 'reference', got {backend!r}")
+        self.backend = backend
         if eq22_mode not in EQ22_MODES:
             raise ConfigError(f"eq22_mode must be one of {EQ22_MODES}, got {eq22_mode!r}")
         for name, w in (("w_open", w_open), ("w_caution", w_caution)):
@@ -371,21 +377,50 @@ class GapPheromoneWeights:
         dep = dynamic_pheromone(
             eff, self.sigma * ds_min, self.sigma * ds_max, delta, eps=self.eps, mode=self.eq22_mode
         )
-        cross = crossings(rollouts, gaps) & admissible[:, None]
-        n_g = cross.sum(axis=0)
+        heading = scores.get("heading")
+        n_g, best_crosses = self._crossing_counts(gaps, rollouts, admissible, heading)
         for g, gap in enumerate(gaps):
             tau = self.pheromone.get(gap.key, self.tau0_g)
             if n_g[g] > 0:  # every crossing ant of this gap deposits the same Δ(ĝ)
                 tau = (1 - self.rho_g) * tau + self.rho_g * (0.5 + 0.5 * float(dep[g]))
                 tau = min(max(tau, 0.0), 1.0)
             self.pheromone[gap.key] = tau
-        heading = scores.get("heading")
         if heading is not None and admissible.any():
-            best = int(np.argmax(np.where(admissible, heading, -np.inf)))
-            crossed = np.nonzero(cross[best])[0]
+            crossed = np.nonzero(best_crosses)[0]
             if crossed.size:  # the intended passage (first crossed gap in bearing order)
                 return self.pheromone[gaps[int(crossed[0])].key]
         return float(np.mean([self.pheromone[g.key] for g in gaps]))
+
+    def _crossing_counts(
+        self,
+        gaps: list[Gap],
+        rollouts: Rollouts,
+        admissible: NDArray[np.bool_],
+        heading: NDArray[np.float64] | None,
+    ) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+        """Per gap, the admissible ants crossing it and whether the best-heading one does.
+
+        The latter is all False without a heading term or an admissible ant.
+
+        ``backend="kernel"``: one call of
+        :func:`~baselines.local_controllers.kernels.gap_deposit_kernel`; ``"reference"``: the
+        numpy code below. Both give the same counts and gaps.
+        """
+        if self.backend == "kernel":
+            x0, y0, _ = rollouts.start
+            a = np.array([g.a for g in gaps], dtype=np.float64)
+            b = np.array([g.b for g in gaps], dtype=np.float64)
+            h = np.zeros(len(rollouts)) if heading is None else heading
+            counts, best = gap_deposit_kernel(float(x0), float(y0), rollouts.x, rollouts.y, a, b,
+                                          admissible, h)  # fmt: skip
+            if heading is None:
+                best[:] = False
+            return counts, best
+        cross = crossings(rollouts, gaps) & admissible[:, None]
+        best = np.zeros(len(gaps), dtype=bool)
+        if heading is not None and admissible.any():
+            best = cross[int(np.argmax(np.where(admissible, heading, -np.inf)))]
+        return cross.sum(axis=0), best
 
     @staticmethod
     def _merge(weights: Mapping[str, float], lmn: tuple[float, ...]) -> dict[str, float]:

@@ -391,6 +391,35 @@ def crossings_kernel(x0, y0, xs, ys, a, b):
     return out
 
 
+@njit(cache=True)
+def gap_deposit_kernel(x0, y0, xs, ys, a, b, admissible, heading):
+    """The crossings of Step 5 in one call: admissible ants per gap, the best ant's gaps.
+
+    The same crossings as :func:`crossings_kernel` (masked by ``admissible``); the best ant is
+    the first maximum of ``heading`` over the admissible ones (as ``np.argmax``).
+
+    Returns:
+        (G,) crossing counts, (G,) whether the best ant crosses each gap (all False when no ant
+        is admissible).
+    """
+    cross = crossings_kernel(x0, y0, xs, ys, a, b)
+    n, g_n = cross.shape
+    counts = np.zeros(g_n, dtype=np.int64)
+    best, top = -1, -math.inf
+    for i in range(n):
+        if admissible[i]:
+            for g in range(g_n):
+                if cross[i, g]:
+                    counts[g] += 1
+            if best < 0 or heading[i] > top:
+                best, top = i, heading[i]
+    crossed = np.zeros(g_n, dtype=np.bool_)
+    if best >= 0:
+        for g in range(g_n):
+            crossed[g] = cross[best, g]
+    return counts, crossed
+
+
 def field_slope(values: NDArray[np.float32], resolution: float) -> float:
     """A bound G on the slope of the bilinear field read :func:`_field` inside the field.
 
@@ -471,6 +500,8 @@ def warm_up() -> None:
                      math.nan, 0.1, 1.0, 1.0, True)  # fmt: skip
     choose_kernel(np.zeros((1, 1)), np.ones(1, dtype=np.bool_), np.ones(1), np.zeros(1))
     grid_kernel(0.0, 1.0, -1.0, 1.0, 2, 3, 0.0)
+    gap_deposit_kernel(0.0, 0.0, np.zeros((1, 1)), np.zeros((1, 1)), z2, z2 + 1.0,
+                       np.ones(1, dtype=np.bool_), np.zeros(1))  # fmt: skip
 
 
 def as_float_field(values: NDArray[np.floating]) -> NDArray[np.float32]:
