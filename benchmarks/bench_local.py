@@ -261,28 +261,24 @@ def main() -> None:
         f"load average {os.getloadavg()[0]:.1f} ({os.cpu_count()} cores), "
         f"{args.repeats} interleaved rounds"
     )
-    floor = res["floor"][0]
-    print(f"floor (rollout + field reads + dynamic points, every probe): {floor:.3f} ms wall, "
-          f"{res['floor'][1]:.3f} ms CPU")  # fmt: skip
-    print("| call (9 x 21 candidates, T = 2 s) | target ms | median wall ms | / floor | "
-          "reference wall ms | / floor | reference / kernel |")  # fmt: skip
+    fw, fc = res["floor"]
+    print(f"floor (rollout + field reads + dynamic points, every probe): {fw:.3f} ms wall, "
+          f"{fc:.3f} ms CPU")  # fmt: skip
+    print("| call (9 x 21 candidates, T = 2 s) | target ms | kernel wall / CPU ms | CPU / floor | "
+          "reference wall / CPU ms | CPU / floor | reference / kernel (CPU) |")  # fmt: skip
     print("|---|---|---|---|---|---|---|")
     for label, key, target in (
         ("DWA decision", "DWA", 0.25),
         ("ACO-DWA decision", "ACO-DWA", 0.35),
         ("NavigationPolicy.act, aco_dwa (lidar)", "act", 0.5),
     ):
-        k, r = res[f"{key} kernel"][0], res[f"{key} reference"][0]
-        print(f"| {label} | {target} | {k:.3f} | {k / floor:.2f} | {r:.3f} | {r / floor:.2f} | "
-              f"{r / k:.2f}x |")  # fmt: skip
-    print(f"| DWA, numpy backend | | {res['DWA numpy backend'][0]:.3f} | "
-          f"{res['DWA numpy backend'][0] / floor:.1f} | | | |")  # fmt: skip
-    print(f"| DWA rollout + scoring, plain Python loops | | {t_py:.1f} | {t_py / floor:.0f} |"
-          " | | |")  # fmt: skip
-    print("CPU ms (kernel / reference): " + ", ".join(
-        f"{key} {res[f'{key} kernel'][1]:.3f} / {res[f'{key} reference'][1]:.3f}"
-        for key in ("DWA", "ACO-DWA", "act")
-    ))  # fmt: skip
+        (kw, kc), (rw, rc) = res[f"{key} kernel"], res[f"{key} reference"]
+        print(f"| {label} | {target} | {kw:.3f} / {kc:.3f} | {kc / fc:.2f} | {rw:.3f} / {rc:.3f} "
+              f"| {rc / fc:.2f} | {rc / kc:.2f}x |")  # fmt: skip
+    nw, nc = res["DWA numpy backend"]
+    print(f"| DWA, numpy backend | | {nw:.3f} / {nc:.3f} | {nc / fc:.1f} | | | |")
+    print(f"| DWA rollout + scoring, plain Python loops (wall) | | {t_py:.1f} | {t_py / fw:.0f} "
+          "(wall) | | | |")  # fmt: skip
     d = ctrls["ACO-DWA kernel"].last
     assert d is not None
     print(f"ACO-DWA chose v={d.v:.2f} w={d.w:.2f}, weights={d.weights}")
