@@ -4,7 +4,7 @@ A train YAML names the environment by path plus overrides, the PPO hyperparamete
 stable-baselines3 names, the budget, the vectorisation and the logging/evaluation cadence::
 
     name: small
-    agent: ppo                       # ppo (actions = (v, w)) or ppo_dwa (actions = DWA weights)
+    agent: ppo                       # ppo, aco_ppo ((v, w) along the ACO path) or ppo_dwa
     env: configs/env/small_open.yaml
     env_overrides: {max_cycles: 200}
     total_timesteps: 300000          # agent-steps (one robot for one control step)
@@ -97,12 +97,28 @@ class DWAWeightsSettings(FrozenConfig):
         return self
 
 
+class PathSettings(FrozenConfig):
+    """The ``aco_ppo`` agent: PPO drives (v, ω) along the robot's own ACO path."""
+
+    planner: str = Field(
+        "aco_dwa", description="baselines planner config whose global planner plans the path"
+    )
+    planner_overrides: dict[str, Any] = Field(
+        default_factory=dict, description="dotted overrides of the planner config"
+    )
+    n_waypoints: int = Field(5, ge=1, le=32, description="waypoints ahead in the observation (K)")
+    spacing: float = Field(1.0, gt=0, le=10, description="arc length between waypoints, m")
+    path_reward: float = Field(1.0, ge=0, description="reward per metre of progress on the path")
+
+
 class TrainConfig(FrozenConfig):
     """A complete training run."""
 
     name: str = Field("run", description="run name (output folder default)")
     description: str = Field("", description="what the experiment is")
-    agent: Literal["ppo", "ppo_dwa"] = Field("ppo", description="what the policy acts on")
+    agent: Literal["ppo", "ppo_dwa", "aco_ppo"] = Field(
+        "ppo", description="what the policy acts on"
+    )
     env: str = Field("configs/env/small_open.yaml", description="env config YAML path")
     env_overrides: dict[str, Any] = Field(default_factory=dict, description="dotted env overrides")
     curriculum: list[CurriculumStage] = Field(
@@ -120,6 +136,7 @@ class TrainConfig(FrozenConfig):
     ppo: PPOParams = Field(default_factory=PPOParams)
     eval: EvalSettings = Field(default_factory=EvalSettings)
     dwa: DWAWeightsSettings = Field(default_factory=DWAWeightsSettings)
+    path: PathSettings = Field(default_factory=PathSettings)
 
     @model_validator(mode="after")
     def _check(self) -> TrainConfig:

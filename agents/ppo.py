@@ -6,6 +6,11 @@ observation: it flattens the observation exactly as the env's ``observation="fla
 :class:`~acodwa_env.policy.EpisodeContext`) and returns the deterministic action. In an
 evaluation experiment it is ``"ppo:<checkpoint>"``.
 
+``ACOPPOPolicy(checkpoint=path)`` (``aco_ppo``) drives along the robot's own ACO path
+(``agents.path_following``): the actor sees the flat observation, the next K waypoints of the
+plan and the progress along it. In an experiment: ``"aco_ppo:<checkpoint>"`` or the planner
+name ``aco_ppo`` (``configs/planners/aco_ppo.yaml``, the shipped checkpoint).
+
 ``PPODWAPolicy(checkpoint=path)`` is the learned counterpart of the paper's pheromone-adapted
 DWA weights: an ACO + DWA navigation policy whose (l, m, n) the actor sets every step
 (``agents.weights_env``). In an experiment: ``{spec: "agents.ppo:PPODWAPolicy", params:
@@ -31,11 +36,18 @@ from acodwa_env.config import EnvConfig
 from acodwa_env.env.observations import ObservationFlattener
 from acodwa_env.errors import CheckpointError
 from acodwa_env.policy import EpisodeContext
+from agents.path_following import PathFollower, n_features
 from agents.weights_env import WeightedNavigation
 
 #: Version of the flat observation layout (see acodwa_env.env.observations). Checked on load.
 FLAT_LAYOUT = "lidar/range,goal/diag,v/v_max,w/w_max,cos,sin,x,y"
 METADATA_KEY = "acodwa"
+#: The policy class (and spec scheme) of each checkpoint kind, for the wrong-kind message.
+POLICY_OF_KIND = {
+    "ppo": "PPOPolicy (ppo:)",
+    "ppo_dwa": "PPODWAPolicy (ppo_dwa)",
+    "aco_ppo": "ACOPPOPolicy (aco_ppo:)",
+}
 
 
 def observation_metadata(config: EnvConfig, extra_features: int = 0) -> dict[str, Any]:
@@ -98,7 +110,7 @@ def load_model(checkpoint: str | Path, *, kind: str, device: str = "cpu") -> Any
     if meta.get("kind", "ppo") != kind:
         raise CheckpointError(
             f"checkpoint {str(path)!r} holds a {meta.get('kind')!r} agent, not {kind!r}; use "
-            f"{'PPODWAPolicy (ppo_dwa)' if meta.get('kind') == 'ppo_dwa' else 'PPOPolicy (ppo:)'}"
+            f"{POLICY_OF_KIND.get(str(meta.get('kind')), 'PPOPolicy (ppo:)')}"
         )
     if meta.get("env_version") != acodwa_env.__version__ or meta.get("flat_layout") != FLAT_LAYOUT:
         raise CheckpointError(
@@ -256,3 +268,93 @@ class PPODWAPolicy(PPOPolicy):
     def overlay(self) -> dict[str, list[Any]]:
         """The navigation policy's overlay (path and chosen DWA arc)."""
         return self.nav.policy.overlay()
+
+
+class ACOPPOPolicy(PPOPolicy):
+    """PPO (v, ω) control along the robot's own ACO path (``aco_ppo``).
+
+    The global layer is :class:`agents.path_following.PathFollower` with the planner settings
+    stored in the checkpoint (``configs/planners/aco_dwa.yaml``'s ACO and replanning).
+
+    Args:
+        checkpoint: path of an ``aco_ppo`` zip written by ``agents.train``.
+        n_waypoints: the K this caller expects; None takes the checkpoint's. A different K is
+            a :class:`CheckpointError` (the network input has another size).
+        planner_overrides: dotted overrides on top of the planner config stored in the
+            checkpoint (e.g. ``{"global_planner.params.n_iterations": 400}``).
+        cache: reuse plans per (start cell, goal cell) in this process (training-time
+            evaluation); the evaluation plans every task afresh.
+        deterministic: mean action (default) or sample.
+        device: torch device.
+        model: an in-memory model instead of a checkpoint.
+
+    Raises:
+        CheckpointError: a checkpoint without path settings, or whose K or input size differs.
+        ConfigError: a stored planner that no longer exists or has no global planner.
+    """
+
+    kind = "aco_ppo"
+
+    def __init__(
+        self,
+        checkpoint: str | Path | None = None,
+        *,
+        n_waypoints: int | None = None,
+        planner_overrides: Mapping[str, Any] | None = None,
+        cache: bool = False,
+        deterministic: bool = True,
+        device: str = "cpu",
+        model: Any = None,
+    ) -> None:
+        super().__init__(checkpoint, deterministic=deterministic, device=device, model=model)
+        path = self.meta.get("path")
+        if not isinstance(path, Mapping) or "n_waypoints" not in path:
+            raise CheckpointError(
+                f"checkpoint {self.source} has no path settings (metadata 'path': planner, "
+                "n_waypoints, spacing); retrain it with agent: aco_ppo"
+            )
+        k = int(path["n_waypoints"])
+        if n_waypoints is not None and int(n_waypoints) != k:
+            raise CheckpointError(
+                f"checkpoint {self.source} was trained with path.n_waypoints={k}, asked for "
+                f"n_waypoints={n_waypoints}: pass n_waypoints={k} or retrain with K={n_waypoints}"
+            )
+        expected = int(self.meta["n_rays"]) + 8 + n_features(k)
+        if int(self.meta["obs_dim"]) != expected:
+            raise CheckpointError(
+                f"checkpoint {self.source}: obs_dim={self.meta['obs_dim']} does not match "
+                f"lidar.n_rays={self.meta['n_rays']} + 8 + 2 x {k} waypoints + 1 = {expected}; "
+                "the zip is not an aco_ppo checkpoint of this code: retrain it"
+            )
+        over = dict(path.get("planner_overrides", {})) | dict(planner_overrides or {})
+        self.follower = PathFollower(
+            str(path.get("planner", "aco_dwa")),
+            over,
+            n_waypoints=k,
+            spacing=float(path.get("spacing", 1.0)),
+            cache=cache,
+        )
+
+    def reset(self, context: EpisodeContext, *, seed: int | None = None) -> None:
+        """Checks the context, then plans the first path."""
+        super().reset(context, seed=seed)
+        self.follower.reset(context, seed=seed)
+
+    def act(self, observation: Mapping[str, NDArray[np.float32]]) -> NDArray[np.float32]:
+        """Replans if needed, then returns the actor's action on observation + path features."""
+        if not isinstance(observation, Mapping):
+            raise TypeError("ACOPPOPolicy needs the dict observation (it reads pose and goal)")
+        self.follower.update(observation)
+        extra = self.follower.features(np.asarray(observation["pose"], dtype=np.float64))
+        obs = np.concatenate([self._observation(observation), extra]).astype(np.float32)
+        action, _ = self.model.predict(obs, deterministic=self.deterministic)
+        return np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)
+
+    def stats(self) -> dict[str, Any]:
+        """The global layer's plan counts."""
+        return self.follower.stats()
+
+    def overlay(self) -> dict[str, list[Any]]:
+        """The planned path."""
+        path = self.follower.path
+        return {"polylines": [] if path is None else [(path.copy(), (40, 110, 255))], "markers": []}

@@ -68,18 +68,25 @@ class _FirstResetSeed:
         return FirstResetSeed(env, seed)
 
 
-def make_markov_env(config: dict[str, Any], agent: str, dwa: dict[str, Any], seed: int) -> Any:
-    """One env copy as a SuperSuit Markov vector env (one slot per robot); picklable factory."""
+def make_markov_env(config: dict[str, Any], agent: str, extra: dict[str, Any], seed: int) -> Any:
+    """One env copy as a SuperSuit Markov vector env (one slot per robot); picklable factory.
+
+    ``extra`` holds the agent's own settings (``dwa`` for ppo_dwa, ``path`` for aco_ppo).
+    """
     import supersuit as ss
 
     from acodwa_env.env import WarehouseEnv
 
     if agent == "ppo":
         env: Any = WarehouseEnv(config)
+    elif agent == "aco_ppo":
+        from agents.path_env import PathFollowEnv
+
+        env = PathFollowEnv(config, **extra, cache=True)
     else:
         from agents.weights_env import DWAWeightsEnv
 
-        env = DWAWeightsEnv(config, **dwa)
+        env = DWAWeightsEnv(config, **extra)
     env = ss.black_death_v3(_FirstResetSeed(env, seed))
     return ss.pettingzoo_env_to_vec_env_v1(env)
 
@@ -91,10 +98,10 @@ def make_vec_env(cfg: TrainConfig, config: EnvConfig, seed: int) -> Any:
     from supersuit.vector.sb3_vector_wrapper import SB3VecEnvWrapper
 
     data = config.model_dump()
-    dwa = cfg.dwa.model_dump()
+    extra = (cfg.path if cfg.agent == "aco_ppo" else cfg.dwa).model_dump()
     seeds = np.random.SeedSequence([seed, 7]).generate_state(cfg.n_envs)
     fns = [
-        functools.partial(make_markov_env, data, cfg.agent, dwa, int(s) % (2**31)) for s in seeds
+        functools.partial(make_markov_env, data, cfg.agent, extra, int(s) % (2**31)) for s in seeds
     ]
     probe = fns[0]()
     obs_space, act_space = probe.observation_space, probe.action_space
@@ -133,13 +140,17 @@ def stages(cfg: TrainConfig) -> list[tuple[int, dict[str, Any]]]:
 # ---------------------------------------------------------------------------- model
 def checkpoint_metadata(cfg: TrainConfig, config: EnvConfig) -> dict[str, Any]:
     """The ``acodwa`` metadata saved inside every checkpoint (checked by agents.ppo)."""
+    from agents.path_following import n_features
     from agents.ppo import observation_metadata
     from agents.weights_env import N_FEATURES
 
-    extra = N_FEATURES if cfg.agent == "ppo_dwa" else 0
-    meta = observation_metadata(config, extra) | {"kind": cfg.agent, "train_name": cfg.name}
+    extra = {"ppo": 0, "ppo_dwa": N_FEATURES, "aco_ppo": n_features(cfg.path.n_waypoints)}
+    meta = observation_metadata(config, extra[cfg.agent])
+    meta |= {"kind": cfg.agent, "train_name": cfg.name}
     if cfg.agent == "ppo_dwa":
         meta["dwa"] = cfg.dwa.model_dump()
+    if cfg.agent == "aco_ppo":
+        meta["path"] = cfg.path.model_dump()
     return meta
 
 
@@ -160,13 +171,15 @@ def new_model(cfg: TrainConfig, venv: Any, meta: dict[str, Any]) -> Any:
 def make_evaluator(cfg: TrainConfig, target: EnvConfig) -> Any:
     """A function model -> metrics over ``eval.n_episodes`` fixed seeds of the target env."""
     from agents.callbacks import evaluate_episodes
-    from agents.ppo import PPODWAPolicy, PPOPolicy
+    from agents.ppo import ACOPPOPolicy, PPODWAPolicy, PPOPolicy
 
-    cls = PPOPolicy if cfg.agent == "ppo" else PPODWAPolicy
+    cls = {"ppo": PPOPolicy, "ppo_dwa": PPODWAPolicy, "aco_ppo": ACOPPOPolicy}[cfg.agent]
     seeds = [cfg.eval.seed + k for k in range(cfg.eval.n_episodes)]
 
+    kw: dict[str, Any] = {"cache": True} if cfg.agent == "aco_ppo" else {}  # plans: see docs
+
     def evaluate(model: Any) -> dict[str, float]:
-        return evaluate_episodes(lambda: cls(model=model), target, seeds)
+        return evaluate_episodes(lambda: cls(model=model, **kw), target, seeds)
 
     return evaluate
 

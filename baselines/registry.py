@@ -90,11 +90,22 @@ class NavigationSpec(FrozenConfig):
     )
 
 
-class PlannerConfig(FrozenConfig):
-    """A complete scripted policy."""
+class CheckpointSpec(FrozenConfig):
+    """A learned policy: a checkpoint scheme of :data:`CHECKPOINT_SCHEMES` and its file."""
 
-    policy: Literal["navigation", "random", "fleet"] = Field(
+    scheme: str = Field(description="checkpoint scheme, e.g. 'aco_ppo'")
+    path: str = Field(description="checkpoint file, relative to the working folder or the repo")
+    params: dict[str, Any] = Field(default_factory=dict, description="constructor parameters")
+
+
+class PlannerConfig(FrozenConfig):
+    """A complete scripted policy (or, with ``policy: checkpoint``, a learned one)."""
+
+    policy: Literal["navigation", "random", "fleet", "checkpoint"] = Field(
         "navigation", description="policy kind"
+    )
+    checkpoint: CheckpointSpec | None = Field(
+        None, description="the learned policy (policy: checkpoint)"
     )
     description: str = Field("", description="what the policy is")
     global_planner: ComponentSpec | None = Field(None, description="None: plain DWA")
@@ -195,7 +206,10 @@ def resolve(entry_point: str) -> Any:
 #: Checkpoint schemes of policy specs: ``"<scheme>:<path>"`` loads ``path`` with the class named
 #: here. They are entry points (data), so the registry never imports the learners' packages
 #: statically: ``agents`` sits above ``baselines`` (docs/architecture.md).
-CHECKPOINT_SCHEMES: dict[str, str] = {"ppo": "agents.ppo:PPOPolicy"}
+CHECKPOINT_SCHEMES: dict[str, str] = {
+    "ppo": "agents.ppo:PPOPolicy",
+    "aco_ppo": "agents.ppo:ACOPPOPolicy",
+}
 
 
 def register_checkpoint_scheme(scheme: str, entry_point: str) -> None:
@@ -203,6 +217,23 @@ def register_checkpoint_scheme(scheme: str, entry_point: str) -> None:
     if not scheme.isidentifier():
         raise ConfigError(f"checkpoint scheme {scheme!r} must be an identifier, e.g. 'ppo'")
     CHECKPOINT_SCHEMES[scheme] = entry_point
+
+
+def _checkpoint_policy(name: str, spec: CheckpointSpec | None) -> Policy:
+    """The learned policy of a ``policy: checkpoint`` config (path: as given, else the repo's)."""
+    if spec is None:
+        raise ConfigError(
+            f"policy {name!r}: policy 'checkpoint' needs checkpoint: {{scheme: ..., path: ...}}"
+        )
+    if spec.scheme not in CHECKPOINT_SCHEMES:
+        raise ConfigError(
+            f"policy {name!r}: unknown checkpoint scheme {spec.scheme!r}; "
+            f"choose one of {sorted(CHECKPOINT_SCHEMES)}"
+        )
+    path = Path(spec.path)
+    if not path.is_absolute() and not path.exists():
+        path = Path(__file__).resolve().parent.parent / path
+    return resolve(CHECKPOINT_SCHEMES[spec.scheme])(str(path), **spec.params)
 
 
 #: ``"<stack>+priority"`` wraps the stack with priority yielding over the fleet channel.
@@ -231,6 +262,8 @@ def make_policy(name: str, **overrides: Any) -> Policy:
     cfg = load_planner_config(name, overrides)
     if cfg.policy == "random":
         return RandomPolicy()
+    if cfg.policy == "checkpoint":
+        return _checkpoint_policy(name, cfg.checkpoint)
     if cfg.policy == "fleet":
         return _construct(
             "fleet policy", {"fleet": FleetPolicy}, ComponentSpec(name="fleet", params=cfg.fleet)
