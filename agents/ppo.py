@@ -75,12 +75,17 @@ def observation_metadata(config: EnvConfig, extra_features: int = 0) -> dict[str
     }
 
 
+#: Loaded models by (path, mtime, size, device): one robot's policy per robot and episode
+#: loads the same zip; acting does not change the model, so they share it (checks still run).
+_LOADED: dict[tuple[str, int, int, str], Any] = {}
+
+
 def load_model(checkpoint: str | Path, *, kind: str, device: str = "cpu") -> Any:
     """Loads an SB3 PPO zip written by ``agents.train`` and checks its metadata.
 
     Args:
         checkpoint: path of the ``.zip``.
-        kind: ``"ppo"`` or ``"ppo_dwa"``: the agent the checkpoint must hold.
+        kind: ``"ppo"``, ``"ppo_dwa"`` or ``"aco_ppo"``: the agent the checkpoint must hold.
         device: torch device.
 
     Returns:
@@ -95,8 +100,10 @@ def load_model(checkpoint: str | Path, *, kind: str, device: str = "cpu") -> Any
         raise CheckpointError(f"checkpoint {str(path)!r} does not exist (give a .zip path)")
     from stable_baselines3 import PPO
 
+    st = path.stat()
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size, device)
     try:
-        model = PPO.load(str(path), device=device)
+        model = _LOADED.get(key) or PPO.load(str(path), device=device)
     except Exception as exc:  # SB3 raises zipfile/pickle/torch/KeyError on damaged files
         raise CheckpointError(
             f"checkpoint {str(path)!r} is corrupted or not an SB3 PPO zip "
@@ -124,6 +131,9 @@ def load_model(checkpoint: str | Path, *, kind: str, device: str = "cpu") -> Any
             f"checkpoint {str(path)!r}: network input {shape} disagrees with its metadata "
             f"obs_dim={meta['obs_dim']}"
         )
+    if len(_LOADED) >= 8:
+        _LOADED.clear()
+    _LOADED[key] = model
     return model
 
 

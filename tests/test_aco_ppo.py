@@ -237,3 +237,14 @@ def test_act_before_reset_says_so(tiny_run):
     obs, _ = env.reset(seed=0)
     with pytest.raises(RuntimeError, match="reset"):
         pol.act(obs["robot_0"])
+
+
+def test_shipped_train_config_builds_its_stages():
+    from agents.train import env_config, stages
+
+    cfg = load_train_config("configs/train/aco_ppo.yaml")
+    assert cfg.agent == "aco_ppo" and cfg.path.planner == "aco_dwa"
+    for _, overrides in stages(cfg):
+        env = env_config(cfg, overrides)
+        assert env.observation == "dict" and env.rewards.progress == 0.0
+        assert env.tasks.mode == "handling" and 4 <= env.n_robots <= 8
