@@ -6,7 +6,8 @@ the env's own (v, ω) action; its observation is the env's flat observation foll
 K waypoints of the robot's plan in its frame and its progress along the plan
 (:func:`agents.path_following.n_features`). Its reward is the wrapped env's named reward terms
 (collisions, goal, time; the env's own ``rewards.progress`` is normally set to 0 in the train
-config) plus ``path_reward`` per metre of progress along the plan. Plans are cached per
+config) plus ``path_reward`` per metre of progress along the plan (the decrease of the distance
+still to go along it, :meth:`~agents.path_following.PathFollower.update`). Plans are cached per
 (start cell, goal cell) in each process (``cache=True``; see :mod:`agents.path_following`).
 """
 

@@ -129,8 +129,6 @@ class PathFollower:
         goal = _nearest_free(grid, grid.world_to_cell(*self.goal))
         assert self.context is not None
         key = (self.key, self.context.layout.name, start, goal)
-        self._seg, self.progress = 0, 0.0
-        self.replanned = True
         if blocked is not None and blocked.size:
             occ = grid.occupied.copy()
             for x, y in blocked:
@@ -161,16 +159,20 @@ class PathFollower:
         if len(pts) < 2:
             pts = np.stack([pts[0], self.goal])
         self.path = pts
+        self._seg, self.progress, self.replanned = 0, 0.0, True
         seg = np.hypot(*np.diff(pts, axis=0).T)
         self._cum = np.concatenate([[0.0], np.cumsum(seg)])
         self.length = float(self._cum[-1])
+        self.remaining: float | None = None  # set by the first update on this path
 
     # ------------------------------------------------------------------ following
     def update(self, observation: Mapping[str, NDArray[np.float32]]) -> float:
         """Replans if needed, projects the robot on the path; returns the progress gained, m.
 
-        The gain is 0 on a step that planned a new path (its progress starts at the new
-        path's projection).
+        The progress is measured on the distance still to go, ``remaining = (path length -
+        arc length of the projection) + distance from the projection``: driving along the path
+        gains, drifting off it or past the goal loses (a potential, so the shaping keeps the
+        optimal policy). The gain is 0 on the first update of a new path.
         """
         if self.context is None or self.path is None:
             raise RuntimeError("aco_ppo: no global path yet; call reset(context, seed=...) first")
@@ -196,12 +198,13 @@ class PathFollower:
             near = near[np.hypot(*(near - pose[:2]).T) < self.block_radius] if near.size else near
             self._plan(pose[:2], blocked=near)
             self._blocked = 0.0
-        before = self.progress
-        self.progress = self._project(pose[:2])
-        return 0.0 if self.replanned else self.progress - before
+        before = self.remaining
+        self.progress, cross = self._project(pose[:2])
+        self.remaining = self.length - self.progress + cross
+        return 0.0 if self.replanned or before is None else before - self.remaining
 
-    def _project(self, p: NDArray[np.float64]) -> float:
-        """Arc length of the robot's projection (segments ``_seg`` .. ``_seg + WINDOW``)."""
+    def _project(self, p: NDArray[np.float64]) -> tuple[float, float]:
+        """(arc length of the projection, distance from it); segments ``_seg + [0, WINDOW)``."""
         path = self.path
         assert path is not None
         a, b = path[:-1], path[1:]
@@ -209,9 +212,10 @@ class PathFollower:
         ab = b[lo:hi] - a[lo:hi]
         t = np.clip(((p - a[lo:hi]) * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-12), 0, 1)
         proj = a[lo:hi] + t[:, None] * ab
-        k = int(np.argmin(np.hypot(*(proj - p).T)))
+        dist = np.hypot(*(proj - p).T)
+        k = int(np.argmin(dist))
         self._seg = lo + k
-        return float(self._cum[self._seg] + t[k] * np.hypot(*ab[k]))
+        return float(self._cum[self._seg] + t[k] * np.hypot(*ab[k])), float(dist[k])
 
     def features(self, pose: NDArray[np.floating]) -> NDArray[np.float32]:
         """K waypoints ahead in the robot frame (/ K·spacing) and the progress (see module)."""

@@ -109,6 +109,13 @@ def test_follower_waypoints_and_progress_follow_the_plan():
     x, y = x0 + step * (x1 - x0), y0 + step * (y1 - y0)
     assert f.update(_observation_at(obs["robot_0"], ctx.goal, x, y, th)) == pytest.approx(0.5)
     assert 0 < f.features(np.array([x, y, th]))[-1] == pytest.approx(0.5 / f.length)
+    # stepping 0.2 m sideways off the path loses 0.2 m (the distance to go grows)
+    if np.hypot(x1 - x0, y1 - y0) >= 1.0:
+        side = np.array([-(y1 - y0), x1 - x0]) / np.hypot(x1 - x0, y1 - y0)
+        xs, ys = np.array([x, y]) + 0.2 * side
+        assert f.update(_observation_at(obs["robot_0"], ctx.goal, xs, ys, th)) == pytest.approx(
+            -0.2
+        )
 
 
 def test_new_goal_replans_and_the_cache_reuses_plans(monkeypatch):

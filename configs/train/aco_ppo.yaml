@@ -2,7 +2,8 @@
 # aco_dwa's (configs/planners/aco_dwa.yaml: ACO 50 ants x 800 iterations, replans of 200),
 # cached per (start cell, goal cell) in each worker process. Observation: the flat observation
 # + the next 5 waypoints (1 m apart) in the robot frame + the progress along the plan.
-# Reward: 1 per metre of progress along the plan + the env's goal, time and collision terms
+# Reward: 1 per metre of progress along the plan (the decrease of the distance still to go:
+# remaining arc length + distance from the path) + the env's goal, time and collision terms
 # (the env's own goal-distance progress is off; collisions weigh 2x the env defaults).
 # Paper site, 6 robots in handling mode, 4 walking workers after a stage without them.
 #   python -m agents.train configs/train/aco_ppo.yaml        (<= 45 min on 2 shared cores)
@@ -22,7 +23,7 @@ env_overrides:
 curriculum:
   - until_timesteps: 200000
     env_overrides: {obstacles.n_workers: 0}
-total_timesteps: 1600000     # agent-steps (robot x control step): ~35-45 min on 2 shared cores
+total_timesteps: 1300000     # agent-steps (robot x control step): ~40-45 min on 2 shared cores
 seed: 0
 n_envs: 4                    # 4 copies x 6 robots = 24 slots
 num_cpus: 2
