@@ -255,3 +255,17 @@ def test_shipped_train_config_builds_its_stages():
         env = env_config(cfg, overrides)
         assert env.observation == "dict" and env.rewards.progress == 0.0
         assert env.tasks.mode == "handling" and 4 <= env.n_robots <= 8
+
+
+def test_shipped_checkpoint_runs_as_the_planner_name_aco_ppo():
+    from baselines.registry import make_policy
+
+    pol = make_policy("aco_ppo", **{"checkpoint.params": {"planner_overrides": FAST}})
+    assert isinstance(pol, ACOPPOPolicy) and pol.meta["layout"] == "paper_30x30"
+    env = acodwa_env.parallel_env("configs/env/paper_multi.yaml", n_robots=1, max_cycles=5)
+    obs, _ = env.reset(seed=0)
+    pol.reset(env.episode_context("robot_0"), seed=0)
+    for _ in range(3):
+        a = pol.act(obs["robot_0"])
+        assert a.shape == (2,) and np.all(np.abs(a) <= 1)
+        obs, *_ = env.step({"robot_0": a})

@@ -23,7 +23,7 @@ env_overrides:
 curriculum:
   - until_timesteps: 200000
     env_overrides: {obstacles.n_workers: 0}
-total_timesteps: 1300000     # agent-steps (robot x control step): ~40-45 min on 2 shared cores
+total_timesteps: 1100000     # agent-steps (robot x control step): ~40 min on 2 shared cores
 seed: 0
 n_envs: 4                    # 4 copies x 6 robots = 24 slots
 num_cpus: 2
