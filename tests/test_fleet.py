@@ -120,8 +120,8 @@ def test_fleet_of_eight_handles_tasks_without_robot_contacts():
 def test_a_robot_held_for_three_seconds_causes_no_collision():
     events, _, poses, pols = _run_fleet(8, 1, 300, hold=("robot_3", 60, 90))
     assert events == 0
-    held = poses[60:90, 3, :2]
-    assert np.ptp(held, axis=0).max() < 0.3  # it really stood still
+    held = poses[76:90, 3, :2]  # braking from 1.5 m/s at 1 m/s² takes 1.5 s
+    assert np.ptp(held, axis=0).max() < 0.05  # it really stood still
     assert sum(p.waiting_steps for p in pols.values()) > 0
 
 

@@ -29,6 +29,7 @@ from acodwa_env.grid import Cell, OccupancyGrid
 from acodwa_env.kinematics import DriveLimits, encode_action
 from acodwa_env.policy import EpisodeContext
 from baselines.fleet.prioritized import FleetTask, PrioritizedPlanner, Priority
+from baselines.fleet.route import route_shape
 from baselines.local_controllers.critics import rectangle_point_distance
 
 
@@ -51,10 +52,14 @@ class FleetServer:
         self.version = 0
         self._step = -1
         self._planned_at = -(10**9)
-        self._basis: dict[int, Cell] = {}
+        self._basis: tuple[dict[int, Cell], list[Cell]] = ({}, [])
 
     def update(self, channel: FleetChannel, step: int) -> None:
-        """Replans, at most once per control step, if the published tasks call for it."""
+        """Replans, at most once per control step, if the published tasks call for it.
+
+        A replan is due when a goal changes, a robot joins or leaves, the cells that robots
+        report blocked by a worker change, or ``replan_every`` steps have passed.
+        """
         if step == self._step:
             return
         self._step = step
@@ -65,15 +70,24 @@ class FleetServer:
                 tuple(m["goal"]),
                 int(m["task_start"]),
                 tuple(tuple(c) for c in m["cells"] if tuple(c) != tuple(m["cell"])),
+                tuple(tuple(c) for c in m["committed"]),
             )
             for m in board.values()
             if m.get("step", -1) >= step - 1
         }
         goals = {r: t.goal for r, t in tasks.items()}
+        blocked = sorted(
+            {
+                tuple(c)
+                for m in board.values()
+                if m.get("step", -1) >= step - 1
+                for c in m["blocked"]
+            }
+        )
         due = step - self._planned_at >= self.replan_every
-        if goals != self._basis or due:
-            self.plans = self.planner.plan(_unique_cells(tasks), t0=0)
-            self._basis = goals
+        if (goals, blocked) != self._basis or due:
+            self.plans = self.planner.plan(_unique_cells(tasks), t0=0, blocked=blocked)
+            self._basis = (goals, blocked)
             self._planned_at = step
             self.version += 1
 
@@ -110,14 +124,28 @@ def _unique_cells(tasks: Mapping[int, FleetTask]) -> dict[int, FleetTask]:
 class FleetPolicy:
     """One robot of the coordinated fleet (``fleet_prioritized`` in the registry).
 
+    The robot holds a *claim* on the cells just ahead of it on its plan (a movement authority):
+    it claims the next cell when the dependency rule allows it and the claimed stretch is
+    shorter than ``claim_ahead``, and drives through the claimed cells without stopping, on
+    quarter arcs where they turn (:mod:`baselines.fleet.route`). Its speed is capped so that it
+    can always stop on the centre of its last claimed cell, so a refused claim costs a stop there
+    and never a footprint in a cell it was not given. It turns in place only where the heading
+    change requires it: at the start, at a reversal, or when it stopped on a turn cell because
+    the cell after the turn was not yet free.
+
     Args:
         window: plan window, steps (cells).
         priority: ``"task_age"`` (older task first) or ``"robot_id"``.
         replan_every: control steps between periodic replans.
         v_max: cruise speed, m/s.
-        arrive_radius: distance at which a plan cell on a straight run counts as reached, m.
-        turn_radius: the same where the path turns (the robot turns on the cell's centre), m.
-        stop_distance: free range needed ahead of the footprint's front, m (workers).
+        v_arc: speed on a turn's arc, m/s.
+        claim_ahead: how far ahead of its cell's centre a robot claims cells, m.
+        decel: the braking deceleration the speed profile plans with, m/s² (below the drive's).
+        turn_radius: distance from a cell centre within which a robot turns in place, m.
+        stop_distance: free range needed ahead of the footprint's front at standstill, m
+            (workers); the braking distance at the current speed is added.
+        worker_patience: control steps stopped for a worker before the robot reports the
+            worker's cell blocked to the server (which then plans around it).
     """
 
     def __init__(
@@ -126,19 +154,25 @@ class FleetPolicy:
         window: int = 20,
         priority: Priority = "task_age",
         replan_every: int = 50,
-        v_max: float = 1.0,
-        arrive_radius: float = 0.3,
+        v_max: float = 1.5,
+        v_arc: float = 0.75,
+        claim_ahead: float = 2.0,
+        decel: float = 0.7,
         turn_radius: float = 0.08,
         stop_distance: float = 0.35,
+        worker_patience: int = 20,
     ) -> None:
-        if not (v_max > 0 and arrive_radius > 0 and stop_distance >= 0 and replan_every >= 1):
+        positive = v_max > 0 and v_arc > 0 and claim_ahead > 0 and decel > 0 and turn_radius > 0
+        if not (positive and stop_distance >= 0 and replan_every >= 1):
             raise ConfigError(
-                "need v_max > 0, arrive_radius > 0, stop_distance >= 0, replan_every >= 1; got "
-                f"{v_max}, {arrive_radius}, {stop_distance}, {replan_every}"
+                "need v_max, v_arc, claim_ahead, decel, turn_radius > 0, stop_distance >= 0 and "
+                f"replan_every >= 1; got {v_max}, {v_arc}, {claim_ahead}, {decel}, {turn_radius}, "
+                f"{stop_distance}, {replan_every}"
             )
         self.window, self.priority, self.replan_every = window, priority, replan_every
-        self.v_max, self.arrive_radius, self.turn_radius = v_max, arrive_radius, turn_radius
-        self.stop_distance = stop_distance
+        self.v_max, self.v_arc, self.claim_ahead, self.decel = v_max, v_arc, claim_ahead, decel
+        self.turn_radius, self.stop_distance = turn_radius, stop_distance
+        self.worker_patience = worker_patience
         self.waiting_steps = 0
 
     def reset(self, context: EpisodeContext, *, seed: int | None = None) -> None:
@@ -166,27 +200,32 @@ class FleetPolicy:
         self.goal_cell: Cell | None = None
         self.task_start = 0
         self.version = -1
-        self.progress = 0
         self.waiting_steps = 0
         self.longest_wait = 0
         self._wait_run = 0
-        self._covered: list[Cell] = []
-        self.claim: Cell | None = None
-        self.claim_index = 0
+        self.phase = "no_plan"
+        self.phase_steps: dict[str, int] = {}
         angles = np.asarray(context.ray_angles, dtype=np.float64)
         self._cos, self._sin = np.cos(angles), np.sin(angles)
-        self._reach = 0.5 * context.robot.length + self.stop_distance
         self._lane_half_width = 0.5 * context.robot.width + 0.05  # the lane of the worker stop
         self._half_length, self._half_width = 0.5 * context.robot.length, 0.5 * context.robot.width
         self._pose = np.array(context.start, dtype=np.float64)
+        start = self.grid.world_to_cell(float(context.start[0]), float(context.start[1]))
+        #: the claimed cells, the robot's own first, each with its index in the plan
+        self.route: list[tuple[Cell, int]] = [(start, 0)]
+        self._behind: Cell | None = None  # the cell the robot drove out of last
+        self._covered: list[Cell] = [start]
+        self._turning = False
+        self._worker_run = 0
+        self.blocked: list[Cell] = []
+
+    @property
+    def progress(self) -> int:
+        """The plan index of the robot's cell (the visits before it are over)."""
+        return self.route[0][1]
 
     def act(self, observation: Mapping[str, NDArray[np.float32]]) -> NDArray[np.float32]:
-        """Publishes, lets the server replan, and drives towards the next allowed plan cell.
-
-        Entering a cell is a claim: once allowed, the robot publishes the cell as its own and
-        completes the move (the lidar stop for workers aside), so that a replan or a robot
-        acting later never finds it stopped half in a cell it was not given.
-        """
+        """Publishes, lets the server replan, claims what it may, and drives the claimed cells."""
         pose = np.asarray(observation["pose"], dtype=np.float64)
         c, s = math.cos(pose[2]), math.sin(pose[2])
         g = np.asarray(observation["goal"], dtype=np.float64)
@@ -197,69 +236,162 @@ class FleetPolicy:
         centre = self.grid.world_to_cell(float(pose[0]), float(pose[1]))
         self._pose = pose
         self._covered = self._footprint_cells(pose, centre)
+        self._advance(centre)
         self._publish()
         self.server.update(self.channel, self.step)
         self.step += 1
-        if self.server.version != self.version:
-            # the new plan starts from the published cell: the claim, if one is open
-            self.version, self.progress = self.server.version, 0
-            if self.claim is not None:
-                self.claim_index = 0
         plan = self.server.plans.get(self.robot)
-        if not plan:
-            self._publish()
-            return self._command(0.0, 0.0)
-        if self.claim is not None:  # finish the claimed move first
-            target = np.array(self.grid.cell_to_world(self.claim))
-            if np.hypot(*(target - pose[:2])) >= self._radius(plan, self.claim_index):
-                self._publish()
-                return self._drive(pose, target, observation, final=not self._straight(plan))
-            self.progress, self.claim = self.claim_index, None
-        while True:  # pass every plan cell already reached
-            nxt = self._next_after(plan, self.progress)
-            if nxt is None:  # the end of the plan: settle on the goal itself
-                self._publish()
-                return self._drive(pose, goal, observation, final=True)
-            target = np.array(self.grid.cell_to_world(plan[nxt]))
-            if np.hypot(*(target - pose[:2])) >= self._radius(plan, nxt):
-                break
-            self.progress = nxt
-        if not self.server.may_enter(self.robot, nxt, self.channel.read()):
+        if self.server.version != self.version and plan:
+            self._adopt(plan)
+        if not plan or self.version != self.server.version:
+            return self._finish("no_plan", self._command(0.0, 0.0))
+        refused = self._extend_claims(plan)
+        self._publish()
+        speed = float(np.asarray(observation["velocity"], dtype=np.float64)[0])
+        command = self._follow(pose, speed, plan, observation)
+        if not refused:
+            self._wait_run = 0
+        elif self.phase in ("stopped", "turn", "turn_guard"):
+            # a wait lasts from the stop until the refused cell is granted
             self.waiting_steps += 1
             self._wait_run += 1
             self.longest_wait = max(self.longest_wait, self._wait_run)
-            self._publish()
-            return self._settle(pose, plan[self.progress], observation)
-        self._wait_run = 0
-        self.claim, self.claim_index = plan[nxt], nxt
-        self._publish()
-        last = self._next_after(plan, nxt) is None and plan[nxt] == goal_cell
-        final = last or not self._straight(plan)
-        return self._drive(pose, goal if last else target, observation, final=final)
+            return self._finish("dependency_wait", command)
+        return self._finish(self.phase, command)
 
-    def _straight(self, plan: list[Cell]) -> bool:
-        """Whether the path runs straight on through the claimed cell."""
-        return self._radius(plan, self.claim_index) == self.arrive_radius
+    # ------------------------------------------------------------------ claims
+    def _advance(self, centre: Cell) -> None:
+        """Drops the claimed cell the robot's centre has driven out of.
 
-    def _radius(self, plan: list[Cell], index: int) -> float:
-        """Arrival radius at plan cell ``index``: wide on a straight run, tight where it turns.
-
-        The robot passes straight through a cell, and stops on the centre where the path turns:
-        turning in place off the centre sweeps the footprint's corners towards the shelves.
+        One per step: a route that comes back through a cell is driven through in order.
         """
-        before = max((k for k in range(index) if plan[k] != plan[index]), default=None)
-        after = self._next_after(plan, index)
-        if before is None or after is None:
-            return self.turn_radius
-        same = _direction(plan[before], plan[index]) == _direction(plan[index], plan[after])
-        return self.arrive_radius if same else self.turn_radius
+        if len(self.route) > 1 and self.route[1][0] == centre:
+            self._behind = self.route[0][0]
+            del self.route[0]
+
+    def _adopt(self, plan: list[Cell]) -> None:
+        """Takes a new plan: it starts with the cells already claimed (the server planned them)."""
+        self.version = self.server.version
+        here = self.route[0][0]
+        k = plan.index(here) if here in plan[: len(self.route) + 2] else 0
+        claimed = len(self.route)
+        self.route = [(plan[i], i) for i in range(k, min(k + claimed, len(plan)))]
+        self.route = [
+            item for j, item in enumerate(self.route) if j == 0 or item[0] != self.route[j - 1][0]
+        ]
+
+    def _extend_claims(self, plan: list[Cell]) -> bool:
+        """Claims plan cells ahead up to ``claim_ahead``; True if the next one was refused."""
+        res = self.grid.resolution
+        while (len(self.route) - 1) * res < self.claim_ahead:
+            nxt = self._next_after(plan, self.route[-1][1])
+            if nxt is None:
+                return False
+            if plan[nxt] in self.blocked or not self.server.may_enter(
+                self.robot, nxt, self.channel.read()
+            ):
+                return True
+            self.route.append((plan[nxt], nxt))
+        return False
+
+    # ------------------------------------------------------------------ driving
+    def _follow(
+        self,
+        pose: NDArray[np.float64],
+        speed: float,
+        plan: list[Cell],
+        observation: Mapping[str, NDArray[np.float32]],
+    ) -> NDArray[np.float32]:
+        """Drives along the claimed cells; sets :attr:`phase`."""
+        cells = [cell for cell, _ in self.route]
+        if self._behind is not None and self._behind not in cells:
+            cells = [self._behind, *cells]
+        centres = np.array([self.grid.cell_to_world(cell) for cell in cells])
+        shape = route_shape(
+            centres, radius=0.5 * self.grid.resolution, v_max=self.v_max, v_arc=self.v_arc
+        )
+        k = shape.project(pose[:2])
+        left = shape.remaining(k)
+        end = shape.points[-1]
+        if left < 0.03 or float(np.hypot(*(end - pose[:2]))) < self.turn_radius:
+            # on the stop point: face the plan's next cell while waiting for it
+            nxt = self._next_after(plan, self.route[-1][1])
+            if nxt is None or len(self.route) > 1:
+                self.phase = "stopped"
+                return self._command(0.0, 0.0)
+            toward = np.array(self.grid.cell_to_world(plan[nxt]))
+            return self._turn_towards(pose, toward, aligned="stopped")
+        look = max(0.35, 0.6 * max(speed, 0.0))  # pure pursuit: a longer look at speed
+        ahead = k
+        while ahead + 1 < len(shape.s) and shape.s[ahead] - shape.s[k] < look:
+            ahead += 1
+        carrot = shape.points[ahead]
+        d = carrot - pose[:2]
+        alpha = float(wrap_angle(math.atan2(d[1], d[0]) - pose[2]))
+        if abs(alpha) > 0.6 or (self._turning and abs(alpha) > 0.05):
+            if speed > 0.05:  # brake before turning in place
+                self.phase = "turn"
+                return self._command(0.0, 0.0)
+            return self._turn_towards(pose, carrot, aligned="turn")
+        self._turning = False
+        v = min(shape.speed_limit(k, self.decel), self.v_max)
+        v = min(v, float(np.hypot(*(end - pose[:2]))) * 2.0) * max(math.cos(alpha), 0.0)
+        w = 2.0 * max(speed, v, 0.2) * math.sin(alpha) / max(float(np.hypot(*d)), 0.2)
+        self.phase = "arc" if shape.cap[k] < self.v_max else "drive"
+        lidar = np.asarray(observation["lidar"], dtype=np.float64)
+        seen = self._moving_obstacle_ahead(pose, lidar, max(speed, 0.0), alpha)
+        self._worker_run = self._worker_run + 1 if seen is not None else 0
+        self.blocked = []
+        if seen is not None:
+            v = 0.0  # something (a worker) stands in the lane just ahead
+            self.phase = "worker_stop"
+            if self._worker_run >= self.worker_patience and speed < 0.05:
+                # a standoff (a worker waits for a robot in its way): report the cell, so that
+                # the server plans around it, and give up the claims ahead
+                del self.route[1:]
+                here = self.route[0][0]
+                self.blocked = [k for k in seen if k != here] or self._next_cells(plan, 1)
+        return self._command(v, float(np.clip(w, -self.limits.w_max, self.limits.w_max)))
+
+    def _turn_towards(
+        self, pose: NDArray[np.float64], target: NDArray[np.float64], *, aligned: str
+    ) -> NDArray[np.float32]:
+        """Turns in place towards ``target`` (if no robot reaches into the turning circle).
+
+        Once started, the turn goes on until the heading is within 0.05 rad of ``target``;
+        :attr:`phase` is ``aligned`` when it is.
+        """
+        d = target - pose[:2]
+        alpha = float(wrap_angle(math.atan2(d[1], d[0]) - pose[2]))
+        self._turning = abs(alpha) >= 0.05
+        if not self._turning:
+            self.phase = aligned
+            return self._command(0.0, 0.0)
+        if not self._free_to_turn(pose):
+            self.phase = "turn_guard"
+            return self._command(0.0, 0.0)
+        self.phase = "turn"
+        w = float(np.clip(2.5 * alpha, -self.limits.w_max, self.limits.w_max))
+        return self._command(0.0, w)
+
+    def _finish(self, phase: str, command: NDArray[np.float32]) -> NDArray[np.float32]:
+        self.phase = phase
+        self.phase_steps[phase] = self.phase_steps.get(phase, 0) + 1
+        return command
 
     def stats(self) -> dict[str, Any]:
-        """Dependency waits (total and longest, in steps) and the number of fleet replans."""
+        """Dependency waits (total and longest, in steps), fleet replans, steps per phase.
+
+        The phases: ``drive`` (a straight run), ``arc`` (a turn's arc, or braking for one),
+        ``turn`` (turning in place), ``turn_guard`` (a turn in place held back by a robot
+        reaching into its circle), ``stopped`` (on the stop point), ``dependency_wait``
+        (stopped because the next cell was refused), ``worker_stop`` and ``no_plan``.
+        """
         return {
             "dependency_wait_steps": self.waiting_steps,
             "longest_dependency_wait_steps": self.longest_wait,
             "fleet_replans": self.server.version,
+            "phase_steps": dict(self.phase_steps),
         }
 
     def overlay(self) -> dict[str, list[Any]]:
@@ -268,22 +400,27 @@ class FleetPolicy:
         ahead = [self.grid.cell_to_world(c) for c in plan[self.progress :]]
         polylines = [(np.array(ahead), (40, 120, 220))] if len(ahead) >= 2 else []
         markers = []
-        if self._wait_run and ahead:
-            markers.append((ahead[0][0], ahead[0][1], 0.45, (220, 40, 40)))
+        if self._wait_run and plan:
+            nxt = self._next_after(plan, self.route[-1][1])
+            x, y = self.grid.cell_to_world(plan[nxt if nxt is not None else -1])
+            markers.append((x, y, 0.45, (220, 40, 40)))
         return {"polylines": polylines, "markers": markers}
 
     # ------------------------------------------------------------------ internals
     def _publish(self) -> None:
-        """Publishes the robot's cell (its claim while it moves into one) and covered cells."""
-        centre = self._covered[0] if self._covered else None
-        cell = self.claim if self.claim is not None else centre
-        cells = list(self._covered)
-        if self.claim is not None and self.claim not in cells:
-            cells.append(self.claim)
+        """Publishes the robot's cell, its claimed cells ahead, and every cell it covers or holds.
+
+        The server plans from the cell and the claimed cells (``committed``); the other robots
+        never enter ``cells``.
+        """
+        claimed = [cell for cell, _ in self.route]
+        cells = list(self._covered) + [c for c in claimed if c not in self._covered]
         self.channel.publish(
             self.context.agent,
             robot=self.robot,
-            cell=cell,
+            cell=claimed[0],
+            committed=claimed[1:],
+            blocked=list(self.blocked),
             cells=cells,
             goal=self.goal_cell,
             task_start=self.task_start,
@@ -293,6 +430,16 @@ class FleetPolicy:
             pose=tuple(float(v) for v in self._pose),
         )
 
+    def _next_cells(self, plan: list[Cell], n: int) -> list[Cell]:
+        """The next ``n`` plan cells after the claimed ones."""
+        out: list[Cell] = []
+        index: int | None = self.route[-1][1]
+        while len(out) < n and index is not None:
+            index = self._next_after(plan, index)
+            if index is not None:
+                out.append(plan[index])
+        return out
+
     @staticmethod
     def _next_after(plan: list[Cell], index: int) -> int | None:
         """The first plan index after ``index`` with another cell (waits are skipped)."""
@@ -300,21 +447,6 @@ class FleetPolicy:
             if plan[k] != plan[index]:
                 return k
         return None
-
-    def _settle(
-        self, pose: NDArray[np.float64], cell: Cell, observation: Mapping[str, NDArray[np.float32]]
-    ) -> NDArray[np.float32]:
-        """Waits on the centre of the robot's own cell.
-
-        A robot that passed a cell on a straight run would otherwise stop short of it, its tail
-        in the cell behind that another robot may now enter. It creeps forward to the centre,
-        and stops if the centre is behind it.
-        """
-        here = np.array(self.grid.cell_to_world(cell))
-        ahead = (here - pose[:2]) @ np.array([math.cos(pose[2]), math.sin(pose[2])])
-        if ahead > 0.03:
-            return self._drive(pose, here, observation, final=True)
-        return self._command(0.0, 0.0)
 
     def _footprint_cells(self, pose: NDArray[np.float64], cell: Cell) -> list[Cell]:
         """The cells under the footprint's corners (the centre's cell first)."""
@@ -328,22 +460,38 @@ class FleetPolicy:
                 out.append(k)
         return out
 
-    def _moving_obstacle_ahead(self, pose: NDArray[np.float64], lidar: NDArray[np.float64]) -> bool:
-        """Whether a lidar hit that is not on the floor plan lies in the lane just ahead.
+    def _moving_obstacle_ahead(
+        self,
+        pose: NDArray[np.float64],
+        lidar: NDArray[np.float64],
+        speed: float,
+        bearing: float,
+    ) -> list[Cell] | None:
+        """The cells of a lidar hit that is not on the floor plan in the lane just ahead, if any.
+
+        The lane runs along ``bearing`` (the direction of travel relative to the heading: on an
+        arc the robot drives towards its path, not along its heading). It reaches
+        ``stop_distance`` beyond the front plus the braking distance at ``speed``. The cells
+        returned: the hit's, and those 0.3 and 0.6 m beyond it (a worker's body) if free.
 
         Shelves in the lane are expected (a plan cell next to a shelf): a hit counts only if the
         point 2 cm beyond it is free on the floor plan, so it is a worker, a cart or a robot.
         """
-        x, y = lidar * self._cos, lidar * self._sin
-        lane = np.flatnonzero((x > 0) & (x < self._reach) & (np.abs(y) < self._lane_half_width))
+        cb, sb = math.cos(bearing), math.sin(bearing)
+        x = lidar * (self._cos * cb + self._sin * sb)
+        y = lidar * (self._sin * cb - self._cos * sb)
+        reach = self._half_length + self.stop_distance + speed**2 / (2.0 * self.limits.a_brake)
+        lane = np.flatnonzero((x > 0) & (x < reach) & (np.abs(y) < self._lane_half_width))
         c, s = math.cos(pose[2]), math.sin(pose[2])
         for i in lane:
-            r = lidar[i] + 0.02
-            px = pose[0] + r * (c * self._cos[i] - s * self._sin[i])
-            py = pose[1] + r * (s * self._cos[i] + c * self._sin[i])
-            if self.grid.is_free(self.grid.world_to_cell(float(px), float(py))):
-                return True
-        return False
+            cells = []
+            for r in (lidar[i] + 0.02, lidar[i] + 0.3, lidar[i] + 0.6):  # surface, and behind
+                px = pose[0] + r * (c * self._cos[i] - s * self._sin[i])
+                py = pose[1] + r * (s * self._cos[i] + c * self._sin[i])
+                cells.append(self.grid.world_to_cell(float(px), float(py)))
+            if self.grid.is_free(cells[0]):
+                return [k for k in dict.fromkeys(cells) if self.grid.is_free(k)]
+        return None
 
     def _free_to_turn(self, pose: NDArray[np.float64]) -> bool:
         """Whether no other robot's published footprint reaches into a turn in place's circle.
@@ -361,33 +509,5 @@ class FleetPolicy:
                 return False
         return True
 
-    def _drive(
-        self,
-        pose: NDArray[np.float64],
-        target: NDArray[np.float64],
-        observation: Mapping[str, NDArray[np.float32]],
-        *,
-        final: bool = False,
-    ) -> NDArray[np.float32]:
-        d = target - pose[:2]
-        dist = float(np.hypot(*d))
-        if dist < (0.05 if final else 0.02):
-            return self._command(0.0, 0.0)
-        alpha = float(wrap_angle(math.atan2(d[1], d[0]) - pose[2]))
-        w = float(np.clip(2.5 * alpha, -self.limits.w_max, self.limits.w_max))
-        if abs(alpha) > 0.5:
-            if not self._free_to_turn(pose):
-                return self._command(0.0, 0.0)
-            return self._command(0.0, w)
-        v = min(self.v_max, 1.2 * dist if final else self.v_max) * math.cos(alpha)
-        lidar = np.asarray(observation["lidar"], dtype=np.float64)
-        if self._moving_obstacle_ahead(pose, lidar):
-            v = 0.0  # something (a worker) stands in the lane just ahead
-        return self._command(v, w)
-
     def _command(self, v: float, w: float) -> NDArray[np.float32]:
         return encode_action(v, w, self.limits)
-
-
-def _direction(a: Cell, b: Cell) -> tuple[int, int]:
-    return (int(np.sign(b[0] - a[0])), int(np.sign(b[1] - a[1])))

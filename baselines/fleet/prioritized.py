@@ -10,7 +10,7 @@ the low-priority-yields rule of Zhang et al. 2021 that the paper cites).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -25,6 +25,8 @@ from baselines.fleet.space_time import (
 )
 
 Priority = Literal["robot_id", "task_age"]
+#: The holder of the cells that workers block (no robot has this id).
+BLOCKED = -1
 
 
 @dataclass(frozen=True)
@@ -37,12 +39,16 @@ class FleetTask:
         task_start: the step its current task began (for ``priority="task_age"``).
         also: cells the robot's footprint still covers (a robot between two cells); they are
             held for the first two steps, so that nobody enters them right behind it.
+        committed: the cells the robot has already claimed ahead of ``cell``, in driving order
+            (a moving robot cannot stop short of them): its plan starts with them, one per step,
+            and they are reserved before anyone plans.
     """
 
     cell: Cell
     goal: Cell
     task_start: int = 0
     also: tuple[Cell, ...] = ()
+    committed: tuple[Cell, ...] = ()
 
 
 class PrioritizedPlanner:
@@ -85,12 +91,16 @@ class PrioritizedPlanner:
             return sorted(tasks)
         return sorted(tasks, key=lambda r: (tasks[r].task_start, r))
 
-    def plan(self, tasks: Mapping[int, FleetTask], t0: int = 0) -> dict[int, list[Cell]]:
+    def plan(
+        self, tasks: Mapping[int, FleetTask], t0: int = 0, blocked: Sequence[Cell] = ()
+    ) -> dict[int, list[Cell]]:
         """One replan of the whole fleet.
 
         Args:
             tasks: robot id -> its :class:`FleetTask`.
             t0: the current step.
+            blocked: cells that no plan may enter within the window (a worker standing there,
+                as the robots' sensors report it); a robot standing on one is not moved.
 
         Returns:
             robot id -> its cells, one per step from ``t0``.
@@ -105,7 +115,7 @@ class PrioritizedPlanner:
         pairs: dict[int, int] = {}
         best: tuple[list[int], dict[int, list[Cell]]] | None = None
         for _ in range(self.retries + 1):
-            fallbacks, plans = self._plan_in_order(tasks, flat, order, t0, pairs)
+            fallbacks, plans = self._plan_in_order(tasks, flat, order, t0, pairs, blocked)
             if best is None or len(fallbacks) < len(best[0]):
                 best = (fallbacks, plans)
             if not fallbacks:
@@ -136,11 +146,14 @@ class PrioritizedPlanner:
         order: list[int],
         t0: int,
         pairs: Mapping[int, int],
+        blocked: Sequence[Cell],
     ) -> tuple[list[int], dict[int, list[Cell]]]:
         res = ReservationTable()
-        for r, c in flat.items():
-            res.vertex[(c, t0)] = r
         w = self.grid.width
+        for ix, iy in blocked:
+            res.parked.setdefault(iy * w + ix, (BLOCKED, t0))
+        for r, c in flat.items():
+            res.reserve(r, self._committed(tasks[r], c), t0, park=False)
         for r in flat:
             for ix, iy in tasks[r].also:
                 for t in (t0, t0 + 1):
@@ -150,7 +163,9 @@ class PrioritizedPlanner:
         for r in order:
             if r in pairs.values():
                 continue  # planned with its partner
-            if r in pairs and self._plan_pair(tasks, flat, (r, pairs[r]), t0, res, plans):
+            # a joint plan starts both robots at t0: only for robots that stand (none committed)
+            free = r in pairs and not (tasks[r].committed or tasks[pairs[r]].committed)
+            if free and self._plan_pair(tasks, flat, (r, pairs[r]), t0, res, plans):
                 continue
             if not self._plan_one(tasks, flat, r, t0, res, plans):
                 fallbacks.append(r)
@@ -171,14 +186,17 @@ class PrioritizedPlanner:
         """Plans robot ``r`` against ``res``; without a plan it waits in its cell (False)."""
         w = self.grid.width
         goal = tasks[r].goal[1] * w + tasks[r].goal[0]
+        head = self._committed(tasks[r], flat[r])
+        t_free = t0 + len(head) - 1  # the step at which the committed cells are driven
         ok = True
         try:
-            path = space_time_astar(
-                self.table, self._distances(goal), res, r, flat[r], goal, t0, self.window
+            tail = space_time_astar(
+                self.table, self._distances(goal), res, r, head[-1], goal, t_free, self.window
             )
+            path = head + tail[1:]
             park = path[-1] == goal and len(path) <= self.window + 1
         except PlanningError:
-            path, park, ok = [flat[r]] * (self.window + 1), False, False
+            path, park, ok = head + [head[-1]] * self.window, False, False
         res.reserve(r, path, t0, park=park)
         plans[r] = [(c % w, c // w) for c in path]
         return ok
@@ -212,9 +230,10 @@ class PrioritizedPlanner:
             plans[r] = [(c % w, c // w) for c in path]
         return True
 
-    def _manhattan(self, a: int, b: int) -> int:
+    def _committed(self, task: FleetTask, flat_cell: int) -> list[int]:
+        """The robot's cell and its committed cells, flat (the fixed head of its plan)."""
         w = self.grid.width
-        return abs(a % w - b % w) + abs(a // w - b // w)
+        return [flat_cell, *(iy * w + ix for ix, iy in task.committed)]
 
     def _distances(self, goal: int):
         if goal not in self._dist:

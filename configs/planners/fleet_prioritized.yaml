@@ -7,4 +7,4 @@ fleet:
   window: 20
   priority: task_age
   replan_every: 50
-  v_max: 1.0
+  v_max: 1.5
