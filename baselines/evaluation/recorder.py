@@ -282,7 +282,8 @@ COLUMNS = (
     "barn_score", "deadlock_time",
     "turns", "in_place_rotations", "heading_change", "heading_reversals",
     "plan_length", "plan_cells", "plan_turns", "plan_iterations", "convergence_iter",
-    "stagnation_iter", "n_replans", "throughput_per_min", "fleet_throughput_per_min",
+    "stagnation_iter", "n_replans", "longest_dependency_wait_steps", "throughput_per_min",
+    "fleet_throughput_per_min",
     *TIMING_COLUMNS, "error",
 )  # fmt: skip
 
@@ -335,8 +336,9 @@ def plan_fields(stats: Mapping[str, Any] | None) -> dict[str, Any]:
         steps = np.asarray(steps_ms, dtype=np.float64) * 1e-3
     if steps is not None and len(steps):
         out["step_time_mean_ms"], out["step_time_p95_ms"] = m.timing_ms(steps)
-    if stats.get("n_replans") is not None:
-        out["n_replans"] = int(stats["n_replans"])
+    for key in ("n_replans", "longest_dependency_wait_steps"):
+        if stats.get(key) is not None:
+            out[key] = int(stats[key])
     return out
 
 

@@ -216,6 +216,7 @@ class FleetPolicy:
         self._behind: Cell | None = None  # the cell the robot drove out of last
         self._covered: list[Cell] = [start]
         self._turning = False
+        self._spin = 0.0
         self._worker_run = 0
         self.blocked: list[Cell] = []
 
@@ -247,7 +248,7 @@ class FleetPolicy:
             return self._finish("no_plan", self._command(0.0, 0.0))
         refused = self._extend_claims(plan)
         self._publish()
-        speed = float(np.asarray(observation["velocity"], dtype=np.float64)[0])
+        speed, self._spin = (float(v) for v in np.asarray(observation["velocity"])[:2])
         command = self._follow(pose, speed, plan, observation)
         if not refused:
             self._wait_run = 0
@@ -328,7 +329,8 @@ class FleetPolicy:
         carrot = shape.points[ahead]
         d = carrot - pose[:2]
         alpha = float(wrap_angle(math.atan2(d[1], d[0]) - pose[2]))
-        if abs(alpha) > 0.6 or (self._turning and abs(alpha) > 0.05):
+        standing = speed < 0.05 and abs(alpha) > 0.15  # set off aligned
+        if abs(alpha) > 0.6 or standing or (self._turning and abs(alpha) > 0.05):
             if speed > 0.05:  # brake before turning in place
                 self.phase = "turn"
                 return self._command(0.0, 0.0)
@@ -337,6 +339,7 @@ class FleetPolicy:
         v = min(shape.speed_limit(k, self.decel), self.v_max)
         v = min(v, float(np.hypot(*(end - pose[:2]))) * 2.0) * max(math.cos(alpha), 0.0)
         w = 2.0 * max(speed, v, 0.2) * math.sin(alpha) / max(float(np.hypot(*d)), 0.2)
+        w = math.copysign(min(abs(w), self._stoppable_spin(alpha)), w)
         self.phase = "arc" if shape.cap[k] < self.v_max else "drive"
         lidar = np.asarray(observation["lidar"], dtype=np.float64)
         seen = self._moving_obstacle_ahead(pose, lidar, max(speed, 0.0), alpha)
@@ -363,7 +366,7 @@ class FleetPolicy:
         """
         d = target - pose[:2]
         alpha = float(wrap_angle(math.atan2(d[1], d[0]) - pose[2]))
-        self._turning = abs(alpha) >= 0.05
+        self._turning = abs(alpha) >= 0.05 or abs(self._spin) > 0.2
         if not self._turning:
             self.phase = aligned
             return self._command(0.0, 0.0)
@@ -371,8 +374,18 @@ class FleetPolicy:
             self.phase = "turn_guard"
             return self._command(0.0, 0.0)
         self.phase = "turn"
-        w = float(np.clip(2.5 * alpha, -self.limits.w_max, self.limits.w_max))
-        return self._command(0.0, w)
+        # the fastest turn that can still stop on the heading (the drive's angular deceleration)
+        w = math.copysign(
+            min(self.limits.w_max, math.sqrt(1.6 * self.limits.alpha * abs(alpha))), alpha
+        )
+        return self._command(0.0, w if abs(alpha) >= 0.05 else 0.0)
+
+    def _stoppable_spin(self, alpha: float) -> float:
+        """The fastest turn that can still stop on a heading ``alpha`` away, rad/s.
+
+        Braking the turn at 80 % of the drive's angular deceleration.
+        """
+        return min(self.limits.w_max, math.sqrt(1.6 * self.limits.alpha * abs(alpha)))
 
     def _finish(self, phase: str, command: NDArray[np.float32]) -> NDArray[np.float32]:
         self.phase = phase

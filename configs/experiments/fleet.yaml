@@ -11,7 +11,7 @@ scenarios:
   handling16:
     env: configs/env/paper_multi.yaml
     overrides: {n_robots: 16, fleet_channel: true, max_cycles: 600}
-policies: [fleet_prioritized, aco, aco+priority, aco_dwa]
+policies: [fleet_prioritized, aco, aco+priority, aco_dwa, aco_dwa+priority, astar_dwa, astar_dwa+priority]
 seeds: {count: 5, base: 1000}
 baseline: fleet_prioritized
 output: results/fleet
