@@ -62,8 +62,12 @@ def test_task_age_puts_the_older_task_first():
 
 
 def test_bad_input_is_a_clear_error():
+    from baselines.fleet.policy import FleetPolicy
+
     with pytest.raises(ConfigError, match="window"):
         PrioritizedPlanner(BAY, window=0)
+    with pytest.raises(ConfigError, match="window"):
+        FleetPolicy(window=0)
     with pytest.raises(TaskError, match="both on cell"):
         PrioritizedPlanner(BAY).plan({0: FleetTask((1, 2), (5, 2)), 1: FleetTask((1, 2), (2, 2))})
     with pytest.raises(TaskError, match="blocked"):
@@ -71,6 +75,50 @@ def test_bad_input_is_a_clear_error():
     sealed = parse_ascii("#####\n#.#.#\n#####").grid
     with pytest.raises(TaskError, match="unreachable"):
         PrioritizedPlanner(sealed).plan({0: FleetTask((1, 1), (3, 1))})
+
+
+def test_the_plain_python_reference_gives_the_same_plans():
+    from baselines.fleet.space_time_reference import plan_fleet_reference
+
+    grid = load_layout("paper_30x30").grid
+    for seed in range(6):
+        tasks = _random_tasks(grid, 16, np.random.default_rng(100 + seed))
+        planner = PrioritizedPlanner(grid, window=20)
+        plans = planner.plan(tasks)
+        assert not planner.fallbacks  # the reference has no joint retries
+        assert plan_fleet_reference(grid, tasks, window=20) == plans, seed
+    # committed cells ahead and a robot parked on its goal
+    room = parse_ascii("#######\n#.....#\n#.....#\n#.....#\n#######").grid
+    tasks = {
+        0: FleetTask((1, 1), (5, 3), committed=((2, 1), (3, 1))),
+        1: FleetTask((4, 2), (4, 2)),
+        2: FleetTask((5, 1), (1, 3), task_start=3),
+    }
+    assert plan_fleet_reference(room, tasks, window=10) == PrioritizedPlanner(room, window=10).plan(
+        tasks
+    )
+
+
+def test_a_goal_on_a_parked_robot_is_approached_and_waited_for():
+    """A robot standing on its goal holds it; the robot sent there waits outside, no hang."""
+    room = parse_ascii("#######\n#.....#\n#.....#\n#.....#\n#######").grid
+    tasks = {0: FleetTask((1, 2), (4, 2)), 1: FleetTask((4, 2), (4, 2))}
+    for priority in ("robot_id", "task_age"):
+        planner = PrioritizedPlanner(room, window=12, priority=priority)
+        plans = planner.plan(tasks)
+        assert planner.blocked_goals == [0]
+        assert plans[1] == [(4, 2)]  # it stays parked
+        assert (4, 2) not in plans[0][:13]  # nobody is planned into it within the window
+        assert plans[0][12] in {(3, 2), (4, 1), (4, 3), (5, 2)}  # next to the goal, waiting
+        assert not find_conflicts(plans, 12)
+
+
+def test_cells_blocked_by_a_worker_are_planned_around():
+    room = parse_ascii("#######\n#.....#\n#.....#\n#.....#\n#######").grid
+    plans = PrioritizedPlanner(room, window=10).plan(
+        {0: FleetTask((1, 2), (5, 2))}, blocked=[(3, 2)]
+    )
+    assert plans[0][-1] == (5, 2) and (3, 2) not in plans[0]
 
 
 # ---------------------------------------------------------------- the fleet policy in physics

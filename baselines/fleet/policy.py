@@ -162,6 +162,8 @@ class FleetPolicy:
         stop_distance: float = 0.35,
         worker_patience: int = 20,
     ) -> None:
+        if not (isinstance(window, int) and not isinstance(window, bool) and window >= 1):
+            raise ConfigError(f"window must be an integer >= 1 step, got {window!r}")
         positive = v_max > 0 and v_arc > 0 and claim_ahead > 0 and decel > 0 and turn_radius > 0
         if not (positive and stop_distance >= 0 and replan_every >= 1):
             raise ConfigError(

@@ -14,6 +14,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
+import numpy as np
+from numpy.typing import NDArray
+
 from acodwa_env.errors import ConfigError, PlanningError, TaskError
 from acodwa_env.grid import Cell, OccupancyGrid
 from baselines.fleet.space_time import (
@@ -81,9 +84,14 @@ class PrioritizedPlanner:
         self.priority = priority
         self.retries = retries
         self.table = neighbour_table_4(grid)
-        self._dist: dict[int, object] = {}
+        self._rows: list[list[int]] = self.table.tolist()
+        self._dist: dict[int, NDArray[np.int64]] = {}
+        self._dist_list: dict[int, list[int]] = {}
         #: robots whose plan had to fall back to waiting in the last call (after the retries)
         self.fallbacks: list[int] = []
+        #: robots whose goal another robot holds (parked on it) or a worker blocks, in the last
+        #: call: they plan up to the goal and wait for it outside (the cell is not planned in)
+        self.blocked_goals: list[int] = []
 
     def order(self, tasks: Mapping[int, FleetTask]) -> list[int]:
         """The robots in planning order (highest priority first)."""
@@ -100,7 +108,7 @@ class PrioritizedPlanner:
             tasks: robot id -> its :class:`FleetTask`.
             t0: the current step.
             blocked: cells that no plan may enter within the window (a worker standing there,
-                as the robots' sensors report it); a robot standing on one is not moved.
+                as the robots' sensors report it); a robot standing on one leaves it.
 
         Returns:
             robot id -> its cells, one per step from ``t0``.
@@ -137,6 +145,12 @@ class PrioritizedPlanner:
             ] = r
         assert best is not None
         self.fallbacks = best[0]
+        parked = {t.cell: r for r, t in tasks.items() if t.goal == t.cell and not t.committed}
+        self.blocked_goals = sorted(
+            r
+            for r, t in tasks.items()
+            if parked.get(t.goal, r) != r or t.goal in set(map(tuple, blocked))
+        )
         return best[1]
 
     def _plan_in_order(
@@ -153,7 +167,9 @@ class PrioritizedPlanner:
         for ix, iy in blocked:
             res.parked.setdefault(iy * w + ix, (BLOCKED, t0))
         for r, c in flat.items():
-            res.reserve(r, self._committed(tasks[r], c), t0, park=False)
+            # a robot that stands on its goal without claims holds it: it is parked there
+            park = tasks[r].goal == tasks[r].cell and not tasks[r].committed
+            res.reserve(r, self._committed(tasks[r], c), t0, park=park)
         for r in flat:
             for ix, iy in tasks[r].also:
                 for t in (t0, t0 + 1):
@@ -191,7 +207,7 @@ class PrioritizedPlanner:
         ok = True
         try:
             tail = space_time_astar(
-                self.table, self._distances(goal), res, r, head[-1], goal, t_free, self.window
+                self._rows, self._distance_list(goal), res, r, head[-1], goal, t_free, self.window
             )
             path = head + tail[1:]
             park = path[-1] == goal and len(path) <= self.window + 1
@@ -235,10 +251,15 @@ class PrioritizedPlanner:
         w = self.grid.width
         return [flat_cell, *(iy * w + ix for ix, iy in task.committed)]
 
-    def _distances(self, goal: int):
+    def _distances(self, goal: int) -> NDArray[np.int64]:
         if goal not in self._dist:
             self._dist[goal] = distances_to(self.table, goal)
         return self._dist[goal]
+
+    def _distance_list(self, goal: int) -> list[int]:
+        if goal not in self._dist_list:
+            self._dist_list[goal] = self._distances(goal).tolist()
+        return self._dist_list[goal]
 
     def _check(self, tasks: Mapping[int, FleetTask], flat: Mapping[int, int]) -> None:
         seen: dict[int, int] = {}

@@ -108,8 +108,8 @@ class ReservationTable:
 
 
 def space_time_astar(
-    table: NDArray[np.int64],
-    dist: NDArray[np.int64],
+    table: NDArray[np.int64] | list[list[int]],
+    dist: NDArray[np.int64] | list[int],
     reservations: ReservationTable,
     robot: int,
     start: int,
@@ -126,8 +126,9 @@ def space_time_astar(
     passes the goal cell later within the window (the robot then stays there).
 
     Args:
-        table: :func:`neighbour_table_4` of the grid.
-        dist: :func:`distances_to` the goal.
+        table: :func:`neighbour_table_4` of the grid (or its ``tolist()``, which a caller that
+            plans many robots converts once).
+        dist: :func:`distances_to` the goal (or its ``tolist()``).
         reservations: the higher-priority robots' plans.
         robot: this robot's id (its own reservations never block it).
         start: start cell (flat).
@@ -144,12 +145,13 @@ def space_time_astar(
     """
     if window < 1:
         raise ConfigError(f"window must be >= 1 step, got {window!r}")
+    rows = table if isinstance(table, list) else table.tolist()
+    dist = dist if isinstance(dist, list) else dist.tolist()
     if dist[start] < 0:
         raise PlanningError(f"cell {start} cannot reach goal {goal} on the 4-connected grid")
-    rows = table.tolist()
     horizon = t0 + window
     parent: dict[tuple[int, int], tuple[int, int] | None] = {(start, t0): None}
-    heap = [(int(dist[start]), 0, start, t0)]
+    heap = [(dist[start], 0, start, t0)]
     expansions = 0
     while heap:
         _, g, c, t = heapq.heappop(heap)
@@ -168,7 +170,7 @@ def space_time_astar(
             if not reservations.can_move(robot, c, n, t):
                 continue
             parent[(n, t + 1)] = (c, t)
-            heapq.heappush(heap, (g + 1 + int(dist[n]), g + 1, n, t + 1))
+            heapq.heappush(heap, (g + 1 + dist[n], g + 1, n, t + 1))
     raise PlanningError(f"robot {robot}: every plan from {start} is blocked within the window")
 
 
@@ -185,7 +187,7 @@ def _unwind(parent: dict[tuple[int, int], tuple[int, int] | None], state: tuple[
     return out[::-1]
 
 
-def _descend(rows: list[list[int]], dist: NDArray[np.int64], cell: int) -> list[int]:
+def _descend(rows: list[list[int]], dist: list[int], cell: int) -> list[int]:
     """The rest of a shortest path from ``cell`` to the goal, ``cell`` excluded."""
     out = []
     while dist[cell] > 0:
