@@ -121,6 +121,21 @@ def test_cells_blocked_by_a_worker_are_planned_around():
     assert plans[0][-1] == (5, 2) and (3, 2) not in plans[0]
 
 
+def test_the_fleet_plans_on_cells_that_hold_a_robot():
+    from acodwa_env.grid import OccupancyGrid
+    from baselines.fleet.planning_grid import nearest_free, planning_grid
+
+    paper = load_layout("paper_30x30").grid
+    assert planning_grid(paper, 0.86) is paper  # 1 m cells hold the robot already
+    occ = np.zeros((6, 7), dtype=bool)
+    occ[:, 0] = True  # a wall one 0.5 m column wide: blocks aligned at column 1 keep 3 free
+    fine = OccupancyGrid(occ, resolution=0.5)
+    coarse = planning_grid(fine, 0.86)
+    assert coarse.resolution == 1.0 and coarse.origin == (0.5, 0.0)
+    assert coarse.occupied.shape == (3, 3) and not coarse.occupied.any()
+    assert nearest_free(coarse, 0.2, 0.2) == (0, 0)  # a point on the wall: the nearest block
+
+
 # ---------------------------------------------------------------- the fleet policy in physics
 def _run_fleet(n, seed, steps, *, hold=None, workers=0):
     """Runs ``fleet_prioritized``; ``hold=(agent, first, last)`` stops that robot in between."""

@@ -28,6 +28,7 @@ from acodwa_env.geometry import wrap_angle
 from acodwa_env.grid import Cell, OccupancyGrid
 from acodwa_env.kinematics import DriveLimits, encode_action
 from acodwa_env.policy import EpisodeContext
+from baselines.fleet.planning_grid import nearest_free, planning_grid
 from baselines.fleet.prioritized import FleetTask, PrioritizedPlanner, Priority
 from baselines.fleet.route import route_shape
 from baselines.local_controllers.critics import rectangle_point_distance
@@ -52,13 +53,14 @@ class FleetServer:
         self.version = 0
         self._step = -1
         self._planned_at = -(10**9)
-        self._basis: tuple[dict[int, Cell], list[Cell]] = ({}, [])
+        self._basis: tuple[dict[int, Cell], set[Cell]] = ({}, set())
 
     def update(self, channel: FleetChannel, step: int) -> None:
         """Replans, at most once per control step, if the published tasks call for it.
 
         A replan is due when a goal changes, a robot joins or leaves, the cells that robots
-        report blocked by a worker change, or ``replan_every`` steps have passed.
+        report blocked by a worker change, or ``replan_every`` steps have passed. A robot that
+        stopped publishing (finished, parked where it stands) blocks the cells it last covered.
         """
         if step == self._step:
             return
@@ -76,17 +78,22 @@ class FleetServer:
             if m.get("step", -1) >= step - 1
         }
         goals = {r: t.goal for r, t in tasks.items()}
-        blocked = sorted(
-            {
-                tuple(c)
-                for m in board.values()
-                if m.get("step", -1) >= step - 1
-                for c in m["blocked"]
-            }
-        )
+        blocked: set[Cell] = {
+            (int(c[0]), int(c[1]))
+            for m in board.values()
+            if m.get("step", -1) >= step - 1
+            for c in m["blocked"]
+        }
+        # a robot that stopped publishing (it finished and is parked) stays where it was
+        blocked |= {
+            (int(c[0]), int(c[1]))
+            for m in board.values()
+            if m.get("step", -1) < step - 1
+            for c in m["cells"]
+        }
         due = step - self._planned_at >= self.replan_every
         if (goals, blocked) != self._basis or due:
-            self.plans = self.planner.plan(_unique_cells(tasks), t0=0, blocked=blocked)
+            self.plans = self.planner.plan(_unique_cells(tasks), t0=0, blocked=sorted(blocked))
             self._basis = (goals, blocked)
             self._planned_at = step
             self.version += 1
@@ -186,7 +193,9 @@ class FleetPolicy:
             )
         self.context = context
         self.channel = context.fleet
-        self.grid = context.layout.grid
+        self.floor = context.layout.grid
+        # cells that hold the robot at any heading (docs/planners.md, "Fleet coordination")
+        self.grid = planning_grid(self.floor, math.hypot(context.robot.length, context.robot.width))
         self.robot = int(context.agent.rsplit("_", 1)[-1])
         self.limits: DriveLimits = context.robot.limits
         self.server = self.channel.service(
@@ -212,7 +221,8 @@ class FleetPolicy:
         self._lane_half_width = 0.5 * context.robot.width + 0.05  # the lane of the worker stop
         self._half_length, self._half_width = 0.5 * context.robot.length, 0.5 * context.robot.width
         self._pose = np.array(context.start, dtype=np.float64)
-        start = self.grid.world_to_cell(float(context.start[0]), float(context.start[1]))
+        self._goal = self._pose[:2].copy()
+        start = nearest_free(self.grid, float(context.start[0]), float(context.start[1]))
         #: the claimed cells, the robot's own first, each with its index in the plan
         self.route: list[tuple[Cell, int]] = [(start, 0)]
         self._behind: Cell | None = None  # the cell the robot drove out of last
@@ -233,10 +243,11 @@ class FleetPolicy:
         c, s = math.cos(pose[2]), math.sin(pose[2])
         g = np.asarray(observation["goal"], dtype=np.float64)
         goal = pose[:2] + np.array([c * g[0] - s * g[1], s * g[0] + c * g[1]])
-        goal_cell = self.grid.world_to_cell(float(goal[0]), float(goal[1]))
+        goal_cell = nearest_free(self.grid, float(goal[0]), float(goal[1]))
         if goal_cell != self.goal_cell:
             self.goal_cell, self.task_start = goal_cell, self.step
-        centre = self.grid.world_to_cell(float(pose[0]), float(pose[1]))
+        self._goal = goal
+        centre = nearest_free(self.grid, float(pose[0]), float(pose[1]))
         self._pose = pose
         self._covered = self._footprint_cells(pose, centre)
         self._advance(centre)
@@ -319,6 +330,8 @@ class FleetPolicy:
         if left < 0.03 or float(np.hypot(*(end - pose[:2]))) < self.turn_radius:
             # on the stop point: face the plan's next cell while waiting for it
             nxt = self._next_after(plan, self.route[-1][1])
+            if nxt is None and self.route[-1][0] == self.goal_cell:
+                return self._final_leg(pose)
             if nxt is None or len(self.route) > 1:
                 self.phase = "stopped"
                 return self._command(0.0, 0.0)
@@ -357,6 +370,22 @@ class FleetPolicy:
                 here = self.route[0][0]
                 self.blocked = [k for k in seen if k != here] or self._next_cells(plan, 1)
         return self._command(v, float(np.clip(w, -self.limits.w_max, self.limits.w_max)))
+
+    def _final_leg(self, pose: NDArray[np.float64]) -> NDArray[np.float32]:
+        """From the goal cell's centre to the goal itself, slowly.
+
+        The goal of a task can lie off the planning grid (a pick-up face on a 0.5 m floor plan).
+        """
+        d = self._goal - pose[:2]
+        dist = float(np.hypot(*d))
+        if dist < 0.05:
+            self.phase = "stopped"
+            return self._command(0.0, 0.0)
+        alpha = float(wrap_angle(math.atan2(d[1], d[0]) - pose[2]))
+        if abs(alpha) > 0.15 or self._turning:
+            return self._turn_towards(pose, self._goal, aligned="stopped")
+        self.phase = "drive"
+        return self._command(min(0.3, dist), self._stoppable_spin(alpha) * math.copysign(1, alpha))
 
     def _turn_towards(
         self, pose: NDArray[np.float64], target: NDArray[np.float64], *, aligned: str
@@ -503,9 +532,10 @@ class FleetPolicy:
             for r in (lidar[i] + 0.02, lidar[i] + 0.3, lidar[i] + 0.6):  # surface, and behind
                 px = pose[0] + r * (c * self._cos[i] - s * self._sin[i])
                 py = pose[1] + r * (s * self._cos[i] + c * self._sin[i])
-                cells.append(self.grid.world_to_cell(float(px), float(py)))
-            if self.grid.is_free(cells[0]):
-                return [k for k in dict.fromkeys(cells) if self.grid.is_free(k)]
+                cells.append((float(px), float(py)))
+            if self.floor.is_free(self.floor.world_to_cell(*cells[0])):
+                planned = [self.grid.world_to_cell(*xy) for xy in cells]
+                return [k for k in dict.fromkeys(planned) if self.grid.is_free(k)]
         return None
 
     def _free_to_turn(self, pose: NDArray[np.float64]) -> bool:
