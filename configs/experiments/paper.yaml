@@ -8,8 +8,10 @@
 # - handling4/8/16: lifelong handling with 4, 8 and 16 robots among 4 walking workers, 30 s.
 # Evaluation seeds only (1000-9999; tuning, oracles and training use 0-999 and 10000+,
 # docs/evaluation.md): the same seeds for every policy, so the comparisons are paired.
-# Sized for the 15-minute target on 2 cores with 2 workers (docs/evaluation.md, Suites);
-# interrupt at will and continue with --resume.
+# Sized for the 15-minute target on 2 cores with 2 workers (docs/evaluation.md, Suites): 12 seeds
+# per handling scenario, the fewest with which a paired sign-flip test can still pass Holm's
+# correction over the report's family (smallest exact p 2 / 2^12 = 0.0005); 848 episodes.
+# Interrupt at will and continue with --resume.
 name: paper
 scenarios:
   corner:
@@ -24,12 +26,15 @@ scenarios:
   handling4:
     env: configs/env/paper_multi.yaml
     overrides: {n_robots: 4, tasks.mode: handling, obstacles.n_workers: 4, max_cycles: 300}
+    seeds: {count: 12, base: 1000}
   handling8:
     env: configs/env/paper_multi.yaml
     overrides: {n_robots: 8, tasks.mode: handling, obstacles.n_workers: 4, max_cycles: 300}
+    seeds: {count: 12, base: 1000}
   handling16:
     env: configs/env/paper_multi.yaml
     overrides: {n_robots: 16, tasks.mode: handling, obstacles.n_workers: 4, max_cycles: 300}
+    seeds: {count: 12, base: 1000}
 policies:
   - aco_dwa
   - aco_dwa_fixed
