@@ -7,6 +7,7 @@ Quick start::
     obs, infos = env.reset(seed=0)
 
     single = acodwa_env.gym_env()  # robot_0 alone, a gymnasium.Env ("acodwa/WarehouseNav-v0")
+    batch = acodwa_env.vector_env(num_envs=8, n_robots=4)  # 32 slots, arrays, autoreset
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from collections.abc import Callable
 from typing import Any
 
 from acodwa_env.config import EnvConfig, load_config
-from acodwa_env.env import SingleRobotEnv, WarehouseEnv
+from acodwa_env.env import SingleRobotEnv, VectorWarehouse, WarehouseEnv
 from acodwa_env.policy import Policy
 
 __version__ = "0.1.0"
@@ -76,6 +77,27 @@ def gym_env(
     return SingleRobotEnv(config, render_mode=render_mode, others=others, **kwargs)
 
 
+def vector_env(
+    num_envs: int, config: Any = None, infos: str = "lean", **kwargs: Any
+) -> VectorWarehouse:
+    """Builds ``num_envs`` warehouse copies stepped as one batch (a Gymnasium vector env).
+
+    Each robot of each copy is one slot (``copy * n_robots + robot``); observations, rewards
+    and done flags are arrays over the slots; finished robots hold zero slots until their copy
+    resets itself (:mod:`acodwa_env.env.vector`, ``docs/environment.md``).
+
+    Args:
+        num_envs: number of copies (an int >= 1).
+        config: as for :func:`parallel_env`.
+        infos: ``"lean"`` (final observations only) or ``"full"`` (per-slot infos too).
+        **kwargs: config overrides (``n_robots=4``) or ``overrides=["robot.v_max=1.5"]``.
+
+    Returns:
+        The vector environment.
+    """
+    return VectorWarehouse(num_envs, config, infos=infos, **kwargs)  # type: ignore[arg-type]
+
+
 def _register() -> None:
     try:
         from pettingzoo import register
@@ -101,6 +123,7 @@ __all__ = [
     "GYM_ENV_ID",
     "EnvConfig",
     "SingleRobotEnv",
+    "VectorWarehouse",
     "WarehouseEnv",
     "__version__",
     "env",
@@ -108,4 +131,5 @@ __all__ = [
     "load_config",
     "parallel_env",
     "raw_env",
+    "vector_env",
 ]

@@ -13,7 +13,7 @@ an underscore: ``collisions_static``, ``in_contact_robot``, ``reward_progress``.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -35,61 +35,73 @@ INFO_KEYS: tuple[str, ...] = (
     *(f"reward_{t}" for t in TERMS),
     "time",
 )
+_COLLISION_KEYS = tuple(f"collisions_{k}" for k in KINDS)
+_CONTACT_KEYS = tuple(f"in_contact_{k}" for k in KINDS)
+_REWARD_KEYS = tuple(f"reward_{t}" for t in TERMS)
 #: Info modes: ``numeric`` (flat, fixed keys) and ``full`` (numeric plus nested views, context).
 INFO_MODES = ("numeric", "full")
 
 
-def step_info(
+def step_infos(
+    agents: Sequence[str],
     *,
-    pose: NDArray[np.float64],
-    velocity: NDArray[np.float64],
-    goal: NDArray[np.float64],
-    reached: bool,
-    tasks_completed: int,
+    poses: NDArray[np.float64],
+    velocities: NDArray[np.float64],
+    goals: NDArray[np.float64],
+    reached: NDArray[np.bool_],
+    tasks_completed: NDArray[np.int64],
     events: NDArray[np.int64],
     touching: NDArray[np.bool_],
-    clearance: float,
-    terms: Mapping[str, float],
+    clearance: NDArray[np.float64],
+    terms: NDArray[np.float64],
     time: float,
     full: bool,
-) -> dict[str, Any]:
-    """One agent's info for one step.
+) -> dict[str, dict[str, Any]]:
+    """The infos of one step, one per agent; row k of every array belongs to ``agents[k]``.
 
     Args:
-        pose: true pose (x, y, theta) after the step.
-        velocity: measured (v, w).
-        goal: current goal, world frame.
-        reached: whether the robot reached a goal during this step.
-        tasks_completed: goals reached so far this episode.
-        events: new collision events per kind of :data:`~acodwa_env.sim.contacts.KINDS`.
-        touching: whether the robot touches each kind now.
-        clearance: footprint clearance to the nearest body, m.
-        terms: the named reward terms of this step (:data:`~acodwa_env.env.rewards.TERMS`).
+        agents: the agents to describe.
+        poses: (m, 3) true poses (x, y, theta) after the step.
+        velocities: (m, 2) measured (v, w).
+        goals: (m, 2) current goals, world frame.
+        reached: (m,) whether each robot reached a goal during this step.
+        tasks_completed: (m,) goals reached so far this episode.
+        events: (m, 3) new collision events per kind of :data:`~acodwa_env.sim.contacts.KINDS`.
+        touching: (m, 3) whether each robot touches each kind now.
+        clearance: (m,) footprint clearance to the nearest body, m.
+        terms: (m, 6) reward terms of this step (columns :data:`~acodwa_env.env.rewards.TERMS`).
         time: simulated seconds since reset.
         full: add the nested ``collisions``, ``in_contact`` and ``reward_terms`` dicts.
 
     Returns:
-        The info mapping (keys :data:`INFO_KEYS`, plus the nested views when ``full``).
+        Agent -> info mapping (keys :data:`INFO_KEYS`, plus the nested views when ``full``).
     """
-    ev = [int(e) for e in events]
-    touch = [bool(t) for t in touching]
-    info: dict[str, Any] = {
-        "pose": np.array(pose, dtype=np.float64),
-        "velocity": np.array(velocity, dtype=np.float64),
-        "goal": np.array(goal, dtype=np.float64),
-        "reached_goal": bool(reached),
-        "tasks_completed": int(tasks_completed),
-    }
-    info |= {f"collisions_{k}": e for k, e in zip(KINDS, ev, strict=True)}
-    info |= {f"in_contact_{k}": t for k, t in zip(KINDS, touch, strict=True)}
-    info["min_clearance"] = float(clearance)
-    info |= {f"reward_{t}": float(terms[t]) for t in TERMS}
-    info["time"] = float(time)
-    if full:
-        info["collisions"] = dict(zip(KINDS, ev, strict=True))
-        info["in_contact"] = dict(zip(KINDS, touch, strict=True))
-        info["reward_terms"] = {t: float(terms[t]) for t in TERMS}
-    return info
+    # Python scalars via tolist(): one conversion per array instead of one per value
+    rows = zip(
+        agents, reached.tolist(), tasks_completed.tolist(), events.tolist(),
+        touching.astype(bool).tolist(), clearance.tolist(), terms.tolist(), strict=True,
+    )  # fmt: skip
+    t = float(time)
+    infos: dict[str, dict[str, Any]] = {}
+    for k, (agent, hit, done, ev, touch, clear, vals) in enumerate(rows):
+        info: dict[str, Any] = {
+            "pose": poses[k].copy(),
+            "velocity": velocities[k].copy(),
+            "goal": goals[k].copy(),
+            "reached_goal": hit,
+            "tasks_completed": done,
+        }
+        info.update(zip(_COLLISION_KEYS, ev, strict=True))
+        info.update(zip(_CONTACT_KEYS, touch, strict=True))
+        info["min_clearance"] = clear
+        info.update(zip(_REWARD_KEYS, vals, strict=True))
+        info["time"] = t
+        if full:
+            info["collisions"] = dict(zip(KINDS, ev, strict=True))
+            info["in_contact"] = dict(zip(KINDS, touch, strict=True))
+            info["reward_terms"] = dict(zip(TERMS, vals, strict=True))
+        infos[agent] = info
+    return infos
 
 
 def step_reward(info: Mapping[str, Any]) -> float:
@@ -97,4 +109,4 @@ def step_reward(info: Mapping[str, Any]) -> float:
     return float(sum(info[f"reward_{t}"] for t in TERMS))
 
 
-__all__ = ["INFO_KEYS", "INFO_MODES", "step_info", "step_reward"]
+__all__ = ["INFO_KEYS", "INFO_MODES", "step_infos", "step_reward"]

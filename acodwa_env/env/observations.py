@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, cast
+from typing import TYPE_CHECKING
 
 import numpy as np
 from gymnasium import spaces
@@ -105,6 +105,25 @@ class ObservationBuilder:
         Returns:
             One dict (or flat array) per index, inside :attr:`space`.
         """
+        out = self.arrays(scans, poses, vel, goals, indices, detections)
+        if isinstance(out, np.ndarray):
+            return list(out)
+        return [{key: arr[k] for key, arr in out.items()} for k in range(len(indices))]
+
+    def arrays(
+        self,
+        scans: NDArray[np.float64],
+        poses: NDArray[np.float64],
+        vel: NDArray[np.float64],
+        goals: NDArray[np.float64],
+        indices: NDArray[np.int64],
+        detections: NDArray[np.float32] | None = None,
+    ) -> NDArray[np.float32] | dict[str, NDArray[np.float32]]:
+        """:meth:`build` as stacked arrays: (m, flat_dim), or one (m, ...) array per dict key.
+
+        Every operation is elementwise per robot, so a row does not depend on which other
+        robots are observed with it (the vector env observes all its copies in one call).
+        """
         p = poses[indices]
         th = wrap_angles(p[:, 2])
         th = np.where(th >= math.pi, -math.pi, th)
@@ -129,18 +148,15 @@ class ObservationBuilder:
             if detections is not None and self.det_scale is not None:
                 det = detections[indices] / self.det_scale
                 parts.append(det.reshape(len(indices), -1).astype(F32))
-            flat = np.clip(np.concatenate(parts, axis=1), -1.0, 1.0)
-            return list(flat)
-        goal = np.column_stack([gx, gy]).astype(F32)
-        velocity = np.column_stack([v, w]).astype(F32)
-        pose = np.column_stack([x, y, th]).astype(F32)
-        out: list[dict[str, NDArray[np.float32]] | NDArray[np.float32]] = [
-            {"lidar": lidar[k], "goal": goal[k], "velocity": velocity[k], "pose": pose[k]}
-            for k in range(len(indices))
-        ]
+            return np.clip(np.concatenate(parts, axis=1), -1.0, 1.0)
+        out = {
+            "lidar": lidar,
+            "goal": np.column_stack([gx, gy]).astype(F32),
+            "velocity": np.column_stack([v, w]).astype(F32),
+            "pose": np.column_stack([x, y, th]).astype(F32),
+        }
         if detections is not None:
-            for k, i in enumerate(indices):
-                cast(dict[str, NDArray[np.float32]], out[k])["detections"] = detections[i]
+            out["detections"] = detections[indices]
         return out
 
 

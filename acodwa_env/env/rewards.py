@@ -129,3 +129,43 @@ def reward_terms(
         "collision_obstacle": weights.collision_obstacle * float(events[2]),
         "time": weights.time,
     }
+
+
+def reward_term_array(
+    weights: RewardConfig,
+    progress: NDArray[np.float64],
+    reached: NDArray[np.bool_],
+    events: NDArray[np.int64],
+) -> NDArray[np.float64]:
+    """:func:`reward_terms` of m robots at once, one column per term of :data:`TERMS`.
+
+    Args:
+        weights: the term weights.
+        progress: (m,) shortest-path distance gained this step, m.
+        reached: (m,) whether each robot reached a goal this step.
+        events: (m, 3) new collision events (robot, static, obstacle).
+
+    Returns:
+        (m, 6) weighted values, each equal to the scalar function's bit for bit.
+    """
+    ev = events.astype(np.float64)
+    out = np.empty((len(progress), len(TERMS)))
+    out[:, 0] = weights.progress * progress
+    out[:, 1] = np.where(reached, weights.goal, 0.0)
+    out[:, 2] = weights.collision_robot * ev[:, 0]
+    out[:, 3] = weights.collision_static * ev[:, 1]
+    out[:, 4] = weights.collision_obstacle * ev[:, 2]
+    out[:, 5] = weights.time
+    return out
+
+
+def term_sums(terms: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The rewards (m,) of a :func:`reward_term_array`: terms summed left to right from 0.0.
+
+    The order and the start value are those of Python's ``sum`` over the terms, so a reward is
+    the same float whether summed here or from an info's ``reward_<term>`` values.
+    """
+    out = np.zeros(len(terms))
+    for k in range(terms.shape[1]):
+        out += terms[:, k]
+    return out

@@ -13,10 +13,10 @@ from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
 from acodwa_env.config import EnvConfig, load_config, substep_motion_problem
-from acodwa_env.env.infos import step_info, step_reward
+from acodwa_env.env.infos import step_infos
 from acodwa_env.env.observations import ObservationBuilder
 from acodwa_env.env.rendering import Overlay, Renderer
-from acodwa_env.env.rewards import TERMS, GoalDistance, reward_terms
+from acodwa_env.env.rewards import TERMS, GoalDistance, reward_term_array, term_sums
 from acodwa_env.env.tasks import TaskSampler
 from acodwa_env.errors import ActionError, ConfigError, TaskError
 from acodwa_env.fleet import FleetChannel
@@ -263,7 +263,7 @@ class WarehouseEnv(ParallelEnv):
             )
             for i, a in enumerate(self.possible_agents)
         }
-        obs, infos = self._observe(poses, np.zeros(n, bool), None, None)
+        obs, infos, _ = self._observe(poses, np.zeros(n, bool), None, None)
         if cfg.infos == "full":
             for a in self.agents:
                 infos[a]["context"] = self._contexts[a]
@@ -349,6 +349,28 @@ class WarehouseEnv(ParallelEnv):
 
     def _advance(self, targets: NDArray[np.float64]) -> tuple[dict, dict, dict, dict, dict]:
         """The step after validation: physics, tasks, rewards, observations."""
+        poses, reached, progress, events = self._physics(targets)
+        agents = self.agents
+        live = self._live_indices()
+        obs, infos, terms = self._observe(poses, reached, progress, events)
+        rew = term_sums(terms).tolist()
+        term, trunc = self._finish(reached, events)
+        rewards = dict(zip(agents, rew, strict=True))
+        terminations = dict(zip(agents, term[live].tolist(), strict=True))
+        truncations = dict(zip(agents, trunc[live].tolist(), strict=True))
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terminations, truncations, infos
+
+    def _physics(
+        self, targets: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64], NDArray[np.int64]]:
+        """Physics and task bookkeeping of one step.
+
+        Returns:
+            Poses (n, 3) after the step, goals reached (n,), geodesic progress (n,) and new
+            collision events (n, 3).
+        """
         world = self.world
         if world is None:
             raise RuntimeError("call reset() before step()")
@@ -362,8 +384,8 @@ class WarehouseEnv(ParallelEnv):
         # geodesic only: no progress is credited towards a goal that cannot be reached
         both = np.isfinite(self._dist) & np.isfinite(dist_now)
         progress = np.where(both, self._dist - np.where(both, dist_now, 0.0), 0.0)
-        handling = cfg.tasks.mode == "handling"
-        if handling and reached.any():
+        any_reached = reached.any()
+        if any_reached and cfg.tasks.mode == "handling":
             grid = self.layout.grid
             for i in np.flatnonzero(reached):
                 self._tasks_done[i] += 1
@@ -373,32 +395,38 @@ class WarehouseEnv(ParallelEnv):
                     int(self._tasks_done[i]), here, goal
                 )
             dist_now = self._goal_distance.distance(poses[:, :2], self._goals)
-        elif reached.any():
+        elif any_reached:
             self._tasks_done[reached] += 1
         self._dist = dist_now
-        events = world.contacts.new_events
-        obs, infos = self._observe(poses, reached, progress, events)
-        rewards: dict[str, float] = {}
-        terminations: dict[str, bool] = {}
-        truncations: dict[str, bool] = {}
-        truncate = self.num_cycles >= self.max_cycles
-        for a in self.agents:
-            k = self.agent_name_mapping[a]
-            rewards[a] = step_reward(infos[a])
-            hit = bool(events[k].any()) and cfg.terminate_on_collision
-            terminations[a] = bool((reached[k] and not handling) or hit)
-            truncations[a] = bool(truncate and not terminations[a])
-        for a in list(self.agents):
-            if terminations[a] or truncations[a]:
-                k = self.agent_name_mapping[a]
-                self._alive[k] = False
+        return poses, reached, progress, world.contacts.new_events
+
+    def _finish(
+        self, reached: NDArray[np.bool_], events: NDArray[np.int64]
+    ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+        """Ends the robots that finished this step; terminated and truncated flags (n,).
+
+        Flags of robots that were not live before the step are False.
+        """
+        cfg = self.config
+        alive = self._alive
+        term = reached & alive if cfg.tasks.mode != "handling" else np.zeros_like(alive)
+        if cfg.terminate_on_collision:
+            term = term | (alive & events.any(axis=1))
+        trunc = alive & ~term if self.num_cycles >= self.max_cycles else np.zeros_like(alive)
+        done = term | trunc
+        if done.any():
+            for k in np.flatnonzero(done):
+                alive[k] = False
                 if cfg.finished_robots == "remove":
-                    world.remove_robot(k)
+                    self.world.remove_robot(int(k))  # type: ignore[union-attr]
                     self._present[k] = False
-        self.agents = [a for a in self.agents if not (terminations[a] or truncations[a])]
-        if self.render_mode == "human":
-            self.render()
-        return obs, rewards, terminations, truncations, infos
+            names = self.possible_agents
+            self.agents = [names[k] for k in np.flatnonzero(alive)]
+        return term, trunc
+
+    def _live_indices(self) -> NDArray[np.int64]:
+        """Robot indices of ``self.agents``, in order."""
+        return np.flatnonzero(self._alive)
 
     def _observe(
         self,
@@ -406,49 +434,46 @@ class WarehouseEnv(ParallelEnv):
         reached: NDArray[np.bool_],
         progress: NDArray[np.float64] | None,
         events: NDArray[np.int64] | None,
-    ) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+    ) -> tuple[dict[str, Any], dict[str, dict[str, Any]], NDArray[np.float64]]:
+        """Observations, infos and reward terms (m, 6) of the live agents."""
         world = self.world
         assert world is not None
-        live = np.array([self.agent_name_mapping[a] for a in self.agents], dtype=np.int64)
-        active = np.zeros(self.config.n_robots, dtype=bool)
-        active[live] = True
+        live = self._live_indices()
+        active = self._alive
         bodies = world.bodies(poses)
-        scans = world.scan(poses, bodies, active)
-        lid = self.config.lidar
-        if lid.noise_std > 0:
-            noise = self._noise_rng.normal(0.0, lid.noise_std, size=scans.shape)
-            scans = np.clip(scans + noise, 0.0, lid.range)
+        scans = self._noisy(world.scan(poses, bodies, active))
         _, vel = world.state()
         clearance = world.clearance(poses, bodies, active)
-        touching = world.contacts.touching > 0
-        weights = self.config.rewards
-        full = self.config.infos == "full"
-        zero_ev = np.zeros(3, dtype=np.int64)
         dets = self._camera(poses, bodies, live) if self._perception is not None else None
         built = self._obs.build(scans, poses, vel, self._goals, live, dets)
         obs: dict[str, Any] = dict(zip(self.agents, built, strict=True))
-        infos: dict[str, dict[str, Any]] = {}
-        time_now = world.time
-        for a in self.agents:
-            i = self.agent_name_mapping[a]
-            ev = zero_ev if events is None else events[i]
-            terms = reward_terms(
-                weights, 0.0 if progress is None else float(progress[i]), bool(reached[i]), ev
-            )
-            infos[a] = step_info(
-                pose=poses[i],
-                velocity=vel[i],
-                goal=self._goals[i],
-                reached=bool(reached[i]),
-                tasks_completed=int(self._tasks_done[i]),
-                events=ev,
-                touching=touching[i],
-                clearance=float(clearance[i]),
-                terms=terms,
-                time=time_now,
-                full=full,
-            )
-        return obs, infos
+        n = self.config.n_robots
+        ev = np.zeros((n, 3), dtype=np.int64) if events is None else events
+        gained = np.zeros(n) if progress is None else progress
+        terms = reward_term_array(self.config.rewards, gained[live], reached[live], ev[live])
+        infos = step_infos(
+            self.agents,
+            poses=poses[live],
+            velocities=vel[live],
+            goals=self._goals[live],
+            reached=reached[live],
+            tasks_completed=self._tasks_done[live],
+            events=ev[live],
+            touching=world.contacts.touching[live] > 0,
+            clearance=clearance[live],
+            terms=terms,
+            time=world.time,
+            full=self.config.infos == "full",
+        )
+        return obs, infos, terms
+
+    def _noisy(self, scans: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Lidar ranges (n, n_rays) with the configured sensor noise (drawn for every row)."""
+        lid = self.config.lidar
+        if lid.noise_std > 0:
+            noise = self._noise_rng.normal(0.0, lid.noise_std, size=scans.shape)
+            return np.clip(scans + noise, 0.0, lid.range)
+        return scans
 
     def _camera(
         self, poses: NDArray[np.float64], bodies: NDArray[np.float64], live: NDArray[np.int64]

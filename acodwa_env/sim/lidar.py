@@ -117,6 +117,50 @@ def _ray_circle(ox, oy, dx, dy, cx, cy, r):
     return t if t >= 0.0 else _INF
 
 
+@nb.njit(cache=True, inline="always")
+def _scan_robot(out, i, owner, pose, angles, max_range, occ, res, gx0, gy0, bodies, j0, j1):
+    # the rays of the robot at row ``i`` of ``out`` against the grid and bodies[j0:j1]
+    k = angles.shape[0]
+    ox = pose[0]
+    oy = pose[1]
+    # bodies within reach of this robot
+    near = np.empty(j1 - j0, dtype=np.int64)
+    n_near = 0
+    for j in range(j0, j1):
+        if int(bodies[j, 6]) == owner:
+            continue
+        reach = max_range + math.hypot(bodies[j, 3], bodies[j, 4])
+        if abs(bodies[j, 0] - ox) <= reach and abs(bodies[j, 1] - oy) <= reach:
+            near[n_near] = j
+            n_near += 1
+    for r in range(k):
+        a = pose[2] + angles[r]
+        dx = math.cos(a)
+        dy = math.sin(a)
+        t = _ray_grid(ox, oy, dx, dy, max_range, occ, res, gx0, gy0)
+        for q in range(n_near):
+            j = near[q]
+            # bounding-circle reject: behind the origin, beyond the current hit, or off-line
+            rx = bodies[j, 0] - ox
+            ry = bodies[j, 1] - oy
+            rad = math.hypot(bodies[j, 3], bodies[j, 4])
+            along = rx * dx + ry * dy
+            if along < -rad or along - rad > t:
+                continue
+            perp = rx * dy - ry * dx
+            if perp * perp > rad * rad:
+                continue
+            if bodies[j, 5] == 0.0:
+                tb = _ray_box(
+                    ox, oy, dx, dy, bodies[j, 0], bodies[j, 1], bodies[j, 2],
+                    bodies[j, 3], bodies[j, 4],
+                )  # fmt: skip
+            else:
+                tb = _ray_circle(ox, oy, dx, dy, bodies[j, 0], bodies[j, 1], bodies[j, 3])
+            t = min(t, tb)
+        out[i, r] = min(t, max_range)
+
+
 @nb.njit(cache=True)
 def raycast(
     poses: NDArray[np.float64],
@@ -146,50 +190,59 @@ def raycast(
         (n, n_rays) ranges in metres, in [0, max_range].
     """
     n = poses.shape[0]
-    k = angles.shape[0]
-    out = np.full((n, k), max_range)
+    out = np.full((n, angles.shape[0]), max_range)
     m = bodies.shape[0]
     for i in range(n):
-        if not active[i]:
-            continue
-        ox = poses[i, 0]
-        oy = poses[i, 1]
-        # bodies within reach of this robot
-        near = np.empty(m, dtype=np.int64)
-        n_near = 0
-        for j in range(m):
-            if int(bodies[j, 6]) == i:
-                continue
-            reach = max_range + math.hypot(bodies[j, 3], bodies[j, 4])
-            if abs(bodies[j, 0] - ox) <= reach and abs(bodies[j, 1] - oy) <= reach:
-                near[n_near] = j
-                n_near += 1
-        for r in range(k):
-            a = poses[i, 2] + angles[r]
-            dx = math.cos(a)
-            dy = math.sin(a)
-            t = _ray_grid(ox, oy, dx, dy, max_range, occ, res, gx0, gy0)
-            for q in range(n_near):
-                j = near[q]
-                # bounding-circle reject: behind the origin, beyond the current hit, or off-line
-                rx = bodies[j, 0] - ox
-                ry = bodies[j, 1] - oy
-                rad = math.hypot(bodies[j, 3], bodies[j, 4])
-                along = rx * dx + ry * dy
-                if along < -rad or along - rad > t:
-                    continue
-                perp = rx * dy - ry * dx
-                if perp * perp > rad * rad:
-                    continue
-                if bodies[j, 5] == 0.0:
-                    tb = _ray_box(
-                        ox, oy, dx, dy, bodies[j, 0], bodies[j, 1], bodies[j, 2],
-                        bodies[j, 3], bodies[j, 4],
-                    )  # fmt: skip
-                else:
-                    tb = _ray_circle(ox, oy, dx, dy, bodies[j, 0], bodies[j, 1], bodies[j, 3])
-                t = min(t, tb)
-            out[i, r] = min(t, max_range)
+        if active[i]:
+            _scan_robot(out, i, i, poses[i], angles, max_range, occ, res, gx0, gy0, bodies, 0, m)
+    return out
+
+
+@nb.njit(cache=True)
+def raycast_batch(
+    poses: NDArray[np.float64],
+    active: NDArray[np.bool_],
+    n_robots: int,
+    angles: NDArray[np.float64],
+    max_range: float,
+    occ: NDArray[np.bool_],
+    res: float,
+    gx0: float,
+    gy0: float,
+    bodies: NDArray[np.float64],
+    body_start: NDArray[np.int64],
+) -> NDArray[np.float64]:
+    """:func:`raycast` over K copies of one floor plan in one call (the vector env's lidar).
+
+    Robot row ``i`` belongs to copy ``i // n_robots`` and sees only that copy's bodies, rows
+    ``body_start[c]:body_start[c + 1]`` of ``bodies`` (owners are robot indices within the
+    copy). Each row equals what :func:`raycast` returns for the copy alone, bit for bit.
+
+    Args:
+        poses: (K * n_robots, 3) robot poses, copy after copy.
+        active: (K * n_robots,) which robots need a scan.
+        n_robots: robots per copy.
+        angles: (n_rays,) ray angles in the robot frame, rad.
+        max_range: maximum range, m.
+        occ: occupancy grid ``[iy, ix]`` shared by the copies.
+        res: cell size, m.
+        gx0: grid origin x, m.
+        gy0: grid origin y, m.
+        bodies: (m, 7) moving bodies of all copies, copy after copy.
+        body_start: (K + 1,) first body row of each copy, then m.
+
+    Returns:
+        (K * n_robots, n_rays) ranges in metres.
+    """
+    n = poses.shape[0]
+    out = np.full((n, angles.shape[0]), max_range)
+    for i in range(n):
+        if active[i]:
+            c = i // n_robots
+            _scan_robot(
+                out, i, i - c * n_robots, poses[i], angles, max_range, occ, res, gx0, gy0,
+                bodies, body_start[c], body_start[c + 1],
+            )  # fmt: skip
     return out
 
 
@@ -202,6 +255,54 @@ def _point_box_distance(px, py, bx, by, bt, hl, hw):
     ox = max(lx, 0.0)
     oy = max(ly, 0.0)
     return math.hypot(ox, oy) + min(max(lx, ly), 0.0)
+
+
+@nb.njit(cache=True, inline="always")
+def _clearance_robot(pose, owner, lx, ly, half_length, half_width, field, field_res, fx0, fy0,
+                     bodies, j0, j1):  # fmt: skip
+    # the footprint clearance of one robot against the field and bodies[j0:j1]
+    fh, fw = field.shape
+    x = pose[0]
+    y = pose[1]
+    c = math.cos(pose[2])
+    s = math.sin(pose[2])
+    best = _INF
+    for p in range(8):
+        px = x + lx[p] * c - ly[p] * s
+        py = y + lx[p] * s + ly[p] * c
+        jx = math.floor((px - fx0) / field_res)
+        jy = math.floor((py - fy0) / field_res)
+        d = 0.0
+        if 0 <= jx < fw and 0 <= jy < fh:
+            d = field[jy, jx]
+        best = min(best, d)
+    reach = 2.0 + half_length + half_width
+    for j in range(j0, j1):
+        if int(bodies[j, 6]) == owner:
+            continue
+        bx = bodies[j, 0]
+        by = bodies[j, 1]
+        if abs(bx - x) > reach + bodies[j, 3] or abs(by - y) > reach + bodies[j, 3]:
+            continue
+        if bodies[j, 5] == 1.0:
+            d = _point_box_distance(bx, by, x, y, pose[2], half_length, half_width)
+            best = min(best, d - bodies[j, 3])
+            continue
+        for p in range(8):
+            px = x + lx[p] * c - ly[p] * s
+            py = y + lx[p] * s + ly[p] * c
+            d = _point_box_distance(px, py, bx, by, bodies[j, 2], bodies[j, 3], bodies[j, 4])
+            best = min(best, d)
+        cb = math.cos(bodies[j, 2])
+        sb = math.sin(bodies[j, 2])
+        for p in range(8):
+            qx = lx[p] / half_length * bodies[j, 3]
+            qy = ly[p] / half_width * bodies[j, 4]
+            px = bx + qx * cb - qy * sb
+            py = by + qx * sb + qy * cb
+            d = _point_box_distance(px, py, x, y, pose[2], half_length, half_width)
+            best = min(best, d)
+    return best
 
 
 @nb.njit(cache=True)
@@ -241,52 +342,46 @@ def footprint_clearance(
     out = np.full(n, np.inf)
     lx = np.array([1.0, 1.0, -1.0, -1.0, 1.0, -1.0, 0.0, 0.0]) * half_length
     ly = np.array([1.0, -1.0, 1.0, -1.0, 0.0, 0.0, 1.0, -1.0]) * half_width
-    fh, fw = field.shape
     m = bodies.shape[0]
     for i in range(n):
-        if not active[i]:
-            continue
-        x = poses[i, 0]
-        y = poses[i, 1]
-        c = math.cos(poses[i, 2])
-        s = math.sin(poses[i, 2])
-        best = _INF
-        for p in range(8):
-            px = x + lx[p] * c - ly[p] * s
-            py = y + lx[p] * s + ly[p] * c
-            jx = math.floor((px - fx0) / field_res)
-            jy = math.floor((py - fy0) / field_res)
-            d = 0.0
-            if 0 <= jx < fw and 0 <= jy < fh:
-                d = field[jy, jx]
-            best = min(best, d)
-        reach = 2.0 + half_length + half_width
-        for j in range(m):
-            if int(bodies[j, 6]) == i:
-                continue
-            bx = bodies[j, 0]
-            by = bodies[j, 1]
-            if abs(bx - x) > reach + bodies[j, 3] or abs(by - y) > reach + bodies[j, 3]:
-                continue
-            if bodies[j, 5] == 1.0:
-                d = _point_box_distance(bx, by, x, y, poses[i, 2], half_length, half_width)
-                best = min(best, d - bodies[j, 3])
-                continue
-            for p in range(8):
-                px = x + lx[p] * c - ly[p] * s
-                py = y + lx[p] * s + ly[p] * c
-                d = _point_box_distance(px, py, bx, by, bodies[j, 2], bodies[j, 3], bodies[j, 4])
-                best = min(best, d)
-            cb = math.cos(bodies[j, 2])
-            sb = math.sin(bodies[j, 2])
-            for p in range(8):
-                qx = lx[p] / half_length * bodies[j, 3]
-                qy = ly[p] / half_width * bodies[j, 4]
-                px = bx + qx * cb - qy * sb
-                py = by + qx * sb + qy * cb
-                d = _point_box_distance(px, py, x, y, poses[i, 2], half_length, half_width)
-                best = min(best, d)
-        out[i] = best
+        if active[i]:
+            out[i] = _clearance_robot(
+                poses[i], i, lx, ly, half_length, half_width, field, field_res, fx0, fy0,
+                bodies, 0, m,
+            )  # fmt: skip
+    return out
+
+
+@nb.njit(cache=True)
+def footprint_clearance_batch(
+    poses: NDArray[np.float64],
+    active: NDArray[np.bool_],
+    n_robots: int,
+    half_length: float,
+    half_width: float,
+    field: NDArray[np.float32],
+    field_res: float,
+    fx0: float,
+    fy0: float,
+    bodies: NDArray[np.float64],
+    body_start: NDArray[np.int64],
+) -> NDArray[np.float64]:
+    """:func:`footprint_clearance` over K copies in one call (rows as in :func:`raycast_batch`).
+
+    Returns:
+        (K * n_robots,) clearance in metres, each equal to the copy's own figure bit for bit.
+    """
+    n = poses.shape[0]
+    out = np.full(n, np.inf)
+    lx = np.array([1.0, 1.0, -1.0, -1.0, 1.0, -1.0, 0.0, 0.0]) * half_length
+    ly = np.array([1.0, -1.0, 1.0, -1.0, 0.0, 0.0, 1.0, -1.0]) * half_width
+    for i in range(n):
+        if active[i]:
+            c = i // n_robots
+            out[i] = _clearance_robot(
+                poses[i], i - c * n_robots, lx, ly, half_length, half_width, field, field_res,
+                fx0, fy0, bodies, body_start[c], body_start[c + 1],
+            )  # fmt: skip
     return out
 
 
