@@ -53,6 +53,7 @@ class GoalDistance:
         self._cache: dict[tuple[int, int], NDArray[np.float64]] = {}
         self._stack_cells = np.zeros((0, 2), dtype=np.int64)
         self._stack = np.zeros((0, h, w))
+        self._stack_goals = b""
 
     def field(self, goal_cell: tuple[int, int]) -> NDArray[np.float64]:
         """Distance (h, w) from every cell to ``goal_cell`` (inf where unreachable)."""
@@ -70,13 +71,19 @@ class GoalDistance:
         g = self.grid
         if len(xy) == 0:
             return np.zeros(0)
-        cells = np.floor((goals - np.asarray(g.origin)) / g.resolution).astype(np.int64)
-        if cells.shape != self._stack_cells.shape or not np.array_equal(cells, self._stack_cells):
-            self._stack = np.stack([self.field((int(c[0]), int(c[1]))) for c in cells])
-            self._stack_cells = cells
+        goals = np.asarray(goals, dtype=np.float64)
+        key = goals.tobytes()
+        if key != self._stack_goals:  # the goals change rarely: their cells are found once
+            cells = np.floor((goals - np.asarray(g.origin)) / g.resolution).astype(np.int64)
+            if cells.shape != self._stack_cells.shape or not np.array_equal(
+                cells, self._stack_cells
+            ):
+                self._stack = np.stack([self.field((int(c[0]), int(c[1]))) for c in cells])
+                self._stack_cells = cells
+            self._stack_goals = key
         return _geodesic(
-            np.ascontiguousarray(xy, dtype=np.float64), np.asarray(goals, dtype=np.float64),
-            self._stack, g.resolution, g.origin[0], g.origin[1],
+            np.ascontiguousarray(xy, dtype=np.float64), goals, self._stack, g.resolution,
+            g.origin[0], g.origin[1],
         )  # fmt: skip
 
 

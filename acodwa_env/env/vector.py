@@ -40,8 +40,8 @@ from numpy.typing import NDArray
 
 from acodwa_env.config import EnvConfig, load_config
 from acodwa_env.env.infos import step_infos
-from acodwa_env.env.rewards import reward_term_array, term_sums
-from acodwa_env.env.warehouse_env import WarehouseEnv
+from acodwa_env.env.rewards import GoalDistance, reward_term_array, term_sums
+from acodwa_env.env.warehouse_env import WarehouseEnv, end_flags, goal_progress
 from acodwa_env.errors import ActionError, ConfigError
 from acodwa_env.kinematics import decode_actions
 from acodwa_env.sim.lidar import footprint_clearance_batch, raycast_batch
@@ -115,7 +115,25 @@ class VectorWarehouse(gymnasium.vector.VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.render_mode = None
-        self._zero_obs = self._empty_obs()
+        s = self.num_envs
+        # slot-wide episode state; each copy's own arrays are views of its rows (see _bind)
+        self._goals = np.zeros((s, 2))
+        self._dist = np.zeros(s)
+        self._alive = np.zeros(s, dtype=bool)
+        self._tasks_done = np.zeros(s, dtype=np.int64)
+        self._goal_distance = GoalDistance(first.layout.grid)
+        for env in self.envs:  # one cache of Dijkstra fields for every copy
+            env._goal_distance._cache = self._goal_distance._cache
+        # robot rows of the lidar's body table (x, y, theta, half sizes, box, owner in copy)
+        self._robot_bodies = np.zeros((s, 7))
+        self._robot_bodies[:, 3] = cfg.robot.length / 2
+        self._robot_bodies[:, 4] = cfg.robot.width / 2
+        self._robot_bodies[:, 6] = np.tile(np.arange(cfg.n_robots), k)
+        self._robot_starts = np.arange(0, s + 1, cfg.n_robots, dtype=np.int64)
+        self._bare = (
+            cfg.obstacles.n_workers + cfg.obstacles.n_carts == 0
+            and cfg.finished_robots == "obstacle"
+        )
         self._started = False
 
     # ------------------------------------------------------------------ helpers
@@ -137,6 +155,15 @@ class VectorWarehouse(gymnasium.vector.VectorEnv):
                 arr[c * n : (c + 1) * n] = np.stack([per_agent[a][key] for a in names])
         else:
             obs[c * n : (c + 1) * n] = np.stack([per_agent[a] for a in names])
+
+    def _bind(self, c: int) -> None:
+        """Makes copy ``c``'s episode arrays views of its rows of the slot-wide arrays."""
+        env = self.envs[c]
+        rows = slice(c * self.n_robots, (c + 1) * self.n_robots)
+        for name in ("_goals", "_dist", "_alive", "_tasks_done"):
+            big = getattr(self, name)
+            big[rows] = getattr(env, name)
+            setattr(env, name, big[rows])
 
     @staticmethod
     def _rows(obs: Any, mask: NDArray[np.bool_], value: Any = 0.0) -> None:
@@ -181,6 +208,7 @@ class VectorWarehouse(gymnasium.vector.VectorEnv):
         slot_infos: list[dict[str, Any]] = []
         for c, env in enumerate(self.envs):
             per_agent, infos = env.reset(seed=seeds[c])
+            self._bind(c)
             self._put_copy_obs(obs, c, per_agent)
             slot_infos.extend(infos[a] for a in env.possible_agents)
         self._started = True
@@ -224,40 +252,60 @@ class VectorWarehouse(gymnasium.vector.VectorEnv):
         targets = self._targets(actions)
         n, k, s = self.n_robots, self.num_copies, self.num_envs
         cfg = self.config
-        active = np.concatenate([env._alive for env in self.envs])  # live before the step
+        envs = self.envs
+        active = self._alive.copy()  # live before the step
+        goals = self._goals
+        # the acceleration window of every robot of every copy at once (elementwise)
+        before = np.concatenate([env.world.state()[1] for env in envs])  # type: ignore[union-attr]
+        commands = cfg.robot.limits.clamp_commands(before, targets, cfg.physics.dt)
+        commands[~active] = 0.0
         poses = np.empty((s, 3))
         vel = np.empty((s, 2))
-        goals = np.empty((s, 2))
-        reached = np.empty(s, dtype=bool)
-        progress = np.empty(s)
         events = np.empty((s, 3), dtype=np.int64)
-        parts = []
-        for c, env in enumerate(self.envs):
+        cycles = np.empty(k, dtype=np.int64)
+        for c, env in enumerate(envs):
+            world = env.world
+            assert world is not None
             rows = slice(c * n, (c + 1) * n)
-            p, reached[rows], progress[rows], events[rows] = env._physics(targets[rows])
-            poses[rows] = p
-            vel[rows] = env.world.state()[1]  # type: ignore[union-attr]
-            goals[rows] = env._goals
-            parts.append(env.world.bodies(p))  # type: ignore[union-attr]
-        bodies = np.concatenate(parts)
-        body_start = np.zeros(k + 1, dtype=np.int64)
-        np.cumsum([len(b) for b in parts], out=body_start[1:])
-        world = self.envs[0].world
+            world.advance(commands[rows])
+            env.num_cycles += 1
+            cycles[c] = env.num_cycles
+            poses[rows], vel[rows] = world.state()
+            events[rows] = world.contacts.new_events
+        reached, progress, dist_now = goal_progress(
+            self._goal_distance, poses, goals, self._dist, active, cfg.tasks.goal_tolerance
+        )
+        if reached.any():
+            for c in np.flatnonzero(reached.reshape(k, n).any(axis=1)).tolist():
+                rows = slice(c * n, (c + 1) * n)
+                dist_now[rows] = envs[c]._next_tasks(poses[rows], reached[rows], dist_now[rows])
+        self._dist[:] = dist_now
+        world = envs[0].world
         assert world is not None
+        if self._bare:  # the robots are the only bodies: their rows, copy after copy
+            bodies = self._robot_bodies
+            bodies[:, :3] = poses
+            body_start = self._robot_starts
+        else:
+            parts = [env.world.bodies(poses[c * n : (c + 1) * n]) for c, env in enumerate(envs)]  # type: ignore[union-attr]
+            bodies = np.concatenate(parts)
+            body_start = np.zeros(k + 1, dtype=np.int64)
+            np.cumsum([len(b) for b in parts], out=body_start[1:])
         grid = world.layout.grid
         scans = raycast_batch(
             poses, active, n, world.angles, float(cfg.lidar.range), world._occ,
             float(grid.resolution), grid.origin[0], grid.origin[1], bodies, body_start,
         )  # fmt: skip
         dets = None
-        if cfg.lidar.noise_std > 0 or self.envs[0]._perception is not None:
+        if cfg.lidar.noise_std > 0 or envs[0]._perception is not None:
             det_parts = []
-            for c, env in enumerate(self.envs):
+            for c, env in enumerate(envs):
                 rows = slice(c * n, (c + 1) * n)
                 scans[rows] = env._noisy(scans[rows])
                 if env._perception is not None:
+                    own = bodies[body_start[c] : body_start[c + 1]]
                     live = np.flatnonzero(active[rows])
-                    det_parts.append(env._camera(poses[rows], parts[c], live).copy())
+                    det_parts.append(env._camera(poses[rows], own, live).copy())
             dets = np.concatenate(det_parts) if det_parts else None
         every = np.arange(s)
         obs = self._builder.arrays(scans, poses, vel, goals, every, dets)
@@ -271,14 +319,16 @@ class VectorWarehouse(gymnasium.vector.VectorEnv):
             slot_infos = self._full_infos(
                 active, poses, vel, goals, reached, events, terms, bodies, body_start
             )
-        terminated = np.zeros(s, dtype=bool)
-        truncated = np.zeros(s, dtype=bool)
+        terminated, truncated = end_flags(
+            cfg, reached, events, active, np.repeat(cycles >= envs[0].max_cycles, n)
+        )
+        done = terminated | truncated
         ended = []
-        for c, env in enumerate(self.envs):
-            rows = slice(c * n, (c + 1) * n)
-            terminated[rows], truncated[rows] = env._finish(reached[rows], events[rows])
-            if not env.agents:
-                ended.append(c)
+        if done.any():
+            for c in np.flatnonzero(done.reshape(k, n).any(axis=1)).tolist():
+                envs[c]._retire(done[c * n : (c + 1) * n])
+                if not envs[c].agents:
+                    ended.append(int(c))
         self._rows(obs, dead)
         finished = terminated | truncated
         info: dict[str, Any] = {}
@@ -288,6 +338,7 @@ class VectorWarehouse(gymnasium.vector.VectorEnv):
                 rows = slice(c * n, (c + 1) * n)
                 terminated[rows] |= dead[rows]  # the zero stretch ends with the copy
                 per_agent, _ = self.envs[c].reset()
+                self._bind(c)
                 self._put_copy_obs(obs, c, per_agent)
             ending = terminated | truncated
             info["_final_obs"] = ending

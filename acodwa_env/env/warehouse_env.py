@@ -27,6 +27,56 @@ from acodwa_env.sim.layout import WALL_THICKNESS
 from acodwa_env.sim.world import World
 
 
+def goal_progress(
+    goal_distance: GoalDistance,
+    poses: NDArray[np.float64],
+    goals: NDArray[np.float64],
+    dist_before: NDArray[np.float64],
+    alive: NDArray[np.bool_],
+    tolerance: float,
+) -> tuple[NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64]]:
+    """Arrivals and geodesic progress of robots after a step, elementwise per robot.
+
+    Args:
+        goal_distance: the floor plan's geodesic distance.
+        poses: (m, 3) poses after the step.
+        goals: (m, 2) goals.
+        dist_before: (m,) geodesic distance to the goal before the step.
+        alive: (m,) robots still driving.
+        tolerance: arrival radius, m.
+
+    Returns:
+        Goals reached (m,), progress (m,) in metres (0 where either distance is infinite: no
+        progress is credited towards a goal that cannot be reached) and the distance now (m,).
+    """
+    d_goal = np.hypot(poses[:, 0] - goals[:, 0], poses[:, 1] - goals[:, 1])
+    reached = alive & (d_goal <= tolerance)
+    dist_now = goal_distance.distance(poses[:, :2], goals)
+    both = np.isfinite(dist_before) & np.isfinite(dist_now)
+    progress = np.where(both, dist_before - np.where(both, dist_now, 0.0), 0.0)
+    return reached, progress, dist_now
+
+
+def end_flags(
+    config: EnvConfig,
+    reached: NDArray[np.bool_],
+    events: NDArray[np.int64],
+    alive: NDArray[np.bool_],
+    truncate: bool | NDArray[np.bool_],
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Terminated and truncated flags (m,) of a step, False for robots not alive before it.
+
+    A robot terminates on arrival (single mode) or on a new collision with
+    ``terminate_on_collision``; it is truncated where ``truncate`` (``max_cycles`` reached)
+    unless it terminated.
+    """
+    term = reached & alive if config.tasks.mode != "handling" else np.zeros_like(alive)
+    if config.terminate_on_collision:
+        term = term | (alive & events.any(axis=1))
+    trunc = alive & ~term & truncate
+    return term, trunc
+
+
 class WarehouseEnv(ParallelEnv):
     """Multi-robot warehouse with shelves, moving workers and differential-drive robots.
 
@@ -365,7 +415,7 @@ class WarehouseEnv(ParallelEnv):
     def _physics(
         self, targets: NDArray[np.float64]
     ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64], NDArray[np.int64]]:
-        """Physics and task bookkeeping of one step.
+        """Physics and task bookkeeping of one step (the vector env does the same over copies).
 
         Returns:
             Poses (n, 3) after the step, goals reached (n,), geodesic progress (n,) and new
@@ -377,28 +427,36 @@ class WarehouseEnv(ParallelEnv):
         world.step(targets, self._alive)
         self.num_cycles += 1
         poses, _ = world.state()
-        cfg = self.config
-        d_goal = np.hypot(poses[:, 0] - self._goals[:, 0], poses[:, 1] - self._goals[:, 1])
-        reached = self._alive & (d_goal <= cfg.tasks.goal_tolerance)
-        dist_now = self._goal_distance.distance(poses[:, :2], self._goals)
-        # geodesic only: no progress is credited towards a goal that cannot be reached
-        both = np.isfinite(self._dist) & np.isfinite(dist_now)
-        progress = np.where(both, self._dist - np.where(both, dist_now, 0.0), 0.0)
-        any_reached = reached.any()
-        if any_reached and cfg.tasks.mode == "handling":
-            grid = self.layout.grid
-            for i in np.flatnonzero(reached):
-                self._tasks_done[i] += 1
-                here = grid.world_to_cell(poses[i, 0], poses[i, 1])
-                goal = grid.world_to_cell(self._goals[i, 0], self._goals[i, 1])
-                self._goals[i] = self._sampler.next_handling_goal(
-                    int(self._tasks_done[i]), here, goal
-                )
-            dist_now = self._goal_distance.distance(poses[:, :2], self._goals)
-        elif any_reached:
-            self._tasks_done[reached] += 1
-        self._dist = dist_now
+        reached, progress, dist_now = goal_progress(
+            self._goal_distance, poses, self._goals, self._dist, self._alive,
+            self.config.tasks.goal_tolerance,
+        )  # fmt: skip
+        self._dist = self._next_tasks(poses, reached, dist_now)
         return poses, reached, progress, world.contacts.new_events
+
+    def _next_tasks(
+        self,
+        poses: NDArray[np.float64],
+        reached: NDArray[np.bool_],
+        dist_now: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        """Counts the goals reached; in handling mode gives those robots their next goal.
+
+        Returns:
+            The geodesic distance (n,) of every robot to its (possibly new) goal.
+        """
+        if not reached.any():
+            return dist_now
+        if self.config.tasks.mode != "handling":
+            self._tasks_done[reached] += 1
+            return dist_now
+        grid = self.layout.grid
+        for i in np.flatnonzero(reached):
+            self._tasks_done[i] += 1
+            here = grid.world_to_cell(poses[i, 0], poses[i, 1])
+            goal = grid.world_to_cell(self._goals[i, 0], self._goals[i, 1])
+            self._goals[i] = self._sampler.next_handling_goal(int(self._tasks_done[i]), here, goal)
+        return self._goal_distance.distance(poses[:, :2], self._goals)
 
     def _finish(
         self, reached: NDArray[np.bool_], events: NDArray[np.int64]
@@ -407,22 +465,23 @@ class WarehouseEnv(ParallelEnv):
 
         Flags of robots that were not live before the step are False.
         """
-        cfg = self.config
-        alive = self._alive
-        term = reached & alive if cfg.tasks.mode != "handling" else np.zeros_like(alive)
-        if cfg.terminate_on_collision:
-            term = term | (alive & events.any(axis=1))
-        trunc = alive & ~term if self.num_cycles >= self.max_cycles else np.zeros_like(alive)
+        term, trunc = end_flags(
+            self.config, reached, events, self._alive, self.num_cycles >= self.max_cycles
+        )
         done = term | trunc
         if done.any():
-            for k in np.flatnonzero(done):
-                alive[k] = False
-                if cfg.finished_robots == "remove":
-                    self.world.remove_robot(int(k))  # type: ignore[union-attr]
-                    self._present[k] = False
-            names = self.possible_agents
-            self.agents = [names[k] for k in np.flatnonzero(alive)]
+            self._retire(done)
         return term, trunc
+
+    def _retire(self, done: NDArray[np.bool_]) -> None:
+        """Takes the robots ``done`` (n,) out of ``agents`` (and of the world with ``remove``)."""
+        for k in np.flatnonzero(done):
+            self._alive[k] = False
+            if self.config.finished_robots == "remove":
+                self.world.remove_robot(int(k))  # type: ignore[union-attr]
+                self._present[k] = False
+        names = self.possible_agents
+        self.agents = [names[k] for k in np.flatnonzero(self._alive)]
 
     def _live_indices(self) -> NDArray[np.int64]:
         """Robot indices of ``self.agents``, in order."""

@@ -20,6 +20,12 @@ WALL = 3
 OBSTACLE = 4
 
 
+# pymunk's property setters, called directly: ``Body.__setattr__`` checks every attribute name
+# first, which doubled the cost of the two assignments each robot makes per control step.
+_set_velocity = pymunk.Body.velocity.fset  # type: ignore[attr-defined]
+_set_angular_velocity = pymunk.Body.angular_velocity.fset  # type: ignore[attr-defined]
+
+
 class DiffDriveRobot:
     """One robot: body, box shape, control body and the drive joints.
 
@@ -60,22 +66,23 @@ class DiffDriveRobot:
         self.sinc = 1.0
         space.add(self.body, self.shape, self.control, self.pivot, self.gear)
 
-    def drive(self, dt: float) -> None:
+    def drive(self, dt: float, angle: float | None = None) -> None:
         """Sets the control body for the next control period of ``dt`` seconds.
 
         The control body moves along the chord of the commanded arc, at the speed that ends on
         the arc's end point: heading ``θ + wΔt/2`` and speed ``v·sinc(wΔt/2)``. The robot thus
         ends every control step where :func:`acodwa_env.kinematics.unicycle_step` predicts (in
         free space), while Python touches each body once per control step instead of once per
-        substep (the dominant cost otherwise, see ``docs/performance.md``).
+        substep (the dominant cost otherwise, see ``docs/performance.md``). ``angle`` is the
+        body's current angle when the caller has already read it.
         """
         half = 0.5 * self.w_cmd * dt
         speed = self.v_cmd * (math.sin(half) / half if abs(half) > 1e-9 else 1.0)
-        heading = self.body.angle + half
+        heading = (self.body.angle if angle is None else angle) + half
         self.chord = (math.cos(heading), math.sin(heading))
         self.sinc = speed / self.v_cmd if self.v_cmd != 0.0 else 1.0
-        self.control.velocity = (speed * self.chord[0], speed * self.chord[1])
-        self.control.angular_velocity = self.w_cmd
+        _set_velocity(self.control, (speed * self.chord[0], speed * self.chord[1]))
+        _set_angular_velocity(self.control, self.w_cmd)
 
     def odometry(self) -> tuple[float, float]:
         """Measured (v, w): the body's speed along the commanded chord, as wheel encoders see it.

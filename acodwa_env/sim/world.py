@@ -8,8 +8,10 @@ order-dependent solver state.
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 import pymunk
+import pymunk.batch
 from numpy.typing import NDArray
 
 from acodwa_env.config import EnvConfig
@@ -20,6 +22,15 @@ from acodwa_env.sim.layout import shelf_boxes, wall_boxes
 from acodwa_env.sim.lidar import footprint_clearance, raycast
 from acodwa_env.sim.obstacles import MovingObstacle
 from acodwa_env.sim.robot import SHELF, WALL, DiffDriveRobot
+
+#: What :meth:`World._read_robots` asks pymunk for: per body angle, x, y, vx, vy, w (and its id).
+_READ_FIELDS = (
+    pymunk.batch.BodyFields.BODY_ID
+    | pymunk.batch.BodyFields.ANGLE
+    | pymunk.batch.BodyFields.POSITION
+    | pymunk.batch.BodyFields.VELOCITY
+    | pymunk.batch.BodyFields.ANGULAR_VELOCITY
+)
 
 
 def ray_angles(n_rays: int, fov: float) -> NDArray[np.float64]:
@@ -33,6 +44,23 @@ def ray_angles(n_rays: int, fov: float) -> NDArray[np.float64]:
     if n_rays == 1:
         return np.zeros(1)
     return np.linspace(-fov / 2, fov / 2, n_rays)
+
+
+@nb.njit(cache=True)
+def _robot_state(rec, rows, chord, sinc):
+    # poses (x, y, theta) and odometry (v, w) of the robots from pymunk.batch records
+    # (angle, x, y, vx, vy, w); v is the body's speed along the commanded chord
+    n = rows.shape[0]
+    poses = np.empty((n, 3))
+    vel = np.empty((n, 2))
+    for i in range(n):
+        k = rows[i] * 6
+        poses[i, 0] = rec[k + 1]
+        poses[i, 1] = rec[k + 2]
+        poses[i, 2] = rec[k]
+        vel[i, 0] = (rec[k + 3] * chord[i, 0] + rec[k + 4] * chord[i, 1]) / sinc[i]
+        vel[i, 1] = rec[k + 5]
+    return poses, vel
 
 
 class World:
@@ -100,34 +128,64 @@ class World:
         self._occ = np.ascontiguousarray(grid.occupied)
         self.robot_radius = config.robot.radius
         self._state: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
+        self._buffer = pymunk.batch.Buffer()
+        self._ids = b""
+        self._rows = np.zeros(0, dtype=np.int64)
+        self._chord = np.array([r.chord for r in self.robots], dtype=np.float64).reshape(-1, 2)
+        self._sinc = np.ones(self.n_robots)
+        spec = config.robot
+        self._robot_rows = np.zeros((self.n_robots, 7))
+        self._robot_rows[:, 3] = spec.length / 2
+        self._robot_rows[:, 4] = spec.width / 2
+        self._robot_rows[:, 6] = np.arange(self.n_robots)
+        self._all_in_space = True
 
     # ------------------------------------------------------------------ state
+    def _read_robots(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Poses (n, 3) and odometry (n, 2), read from pymunk in one batched call.
+
+        ``pymunk.batch`` copies every body's angle, position and velocities into one buffer
+        (the exact floats the per-body properties return); the robots' rows are found by body
+        id once and re-found only when the space's body list changes.
+        """
+        buf = self._buffer
+        buf.clear()
+        pymunk.batch.get_space_bodies(self.space, _READ_FIELDS, buf)
+        ids = bytes(buf.int_buf())
+        if ids != self._ids:
+            row = {b: k for k, b in enumerate(np.frombuffer(ids, dtype=np.int64).tolist())}
+            self._rows = np.array([row.get(r.body.id, -1) for r in self.robots], dtype=np.int64)
+            self._ids = ids
+        rec = np.frombuffer(buf.float_buf(), dtype=np.float64)
+        poses, vel = _robot_state(rec, self._rows, self._chord, self._sinc)
+        if not self._all_in_space:  # robots taken out of the space: read one by one
+            for i in np.flatnonzero(self._rows < 0):
+                r = self.robots[i]
+                poses[i] = (r.body.position.x, r.body.position.y, r.body.angle)
+                vel[i] = r.odometry()
+        return poses, vel
+
     def poses(self) -> NDArray[np.float64]:
-        """(n, 3) poses (x, y, theta) of all robots (theta unwrapped)."""
-        out = np.empty((self.n_robots, 3))
-        for i, r in enumerate(self.robots):
-            p = r.body.position
-            out[i, 0] = p.x
-            out[i, 1] = p.y
-            out[i, 2] = r.body.angle
-        return out
+        """(n, 3) poses (x, y, theta) of all robots (theta unwrapped), read now."""
+        return self._read_robots()[0]
 
     def velocities(self, poses: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-        """(n, 2) measured (v, w) of the robots (see :meth:`DiffDriveRobot.odometry`)."""
-        return np.array([r.odometry() for r in self.robots], dtype=np.float64).reshape(-1, 2)
+        """(n, 2) measured (v, w) of the robots (see :meth:`DiffDriveRobot.odometry`), read now."""
+        return self._read_robots()[1]
 
     def bodies(self, poses: NDArray[np.float64]) -> NDArray[np.float64]:
         """Rows (x, y, theta, half_length, half_width, kind, owner) of robots and obstacles."""
-        spec = self.config.robot
-        rows: list[tuple[float, ...]] = [
-            (poses[i, 0], poses[i, 1], poses[i, 2], spec.length / 2, spec.width / 2, 0.0, i)
-            for i, r in enumerate(self.robots)
-            if r.in_space
-        ]
-        rows.extend(o.row() for o in self.obstacles)
-        if not rows:
-            return np.zeros((0, 7))
-        return np.asarray(rows, dtype=np.float64)
+        n = self.n_robots
+        if self._all_in_space:
+            robots = self._robot_rows
+            robots[:, :3] = poses
+        else:
+            keep = [r.in_space for r in self.robots]
+            robots = self._robot_rows[keep]
+            robots[:, :3] = poses[keep]
+        if not self.obstacles:
+            return robots.copy() if n else np.zeros((0, 7))
+        return np.concatenate([robots, np.array([o.row() for o in self.obstacles])])
 
     def scan(
         self, poses: NDArray[np.float64], bodies: NDArray[np.float64], active: NDArray[np.bool_]
@@ -158,20 +216,36 @@ class World:
             targets: (n, 2) requested (v, w) per robot; rows of non-moving robots are ignored.
             moving: (n,) robots that drive; the others brake to a stop (parked).
         """
-        poses, vel = self.state()
+        _, vel = self.state()
+        self.advance(self.commands(vel, targets, moving))
+
+    def commands(
+        self, vel: NDArray[np.float64], targets: NDArray[np.float64], moving: NDArray[np.bool_]
+    ) -> NDArray[np.float64]:
+        """The (v, w) commands (n, 2) the drives execute: targets through the acceleration window.
+
+        Elementwise per robot, so the vector env clamps all copies' robots in one call.
+        """
         cmd = self.config.robot.limits.clamp_commands(vel, targets, self.dt)
         cmd[~moving] = 0.0
-        for i, r in enumerate(self.robots):
-            r.v_cmd = float(cmd[i, 0])
-            r.w_cmd = float(cmd[i, 1])
+        return cmd
+
+    def advance(self, cmd: NDArray[np.float64]) -> None:
+        """Drives every robot with its command (n, 2) for one control period of physics."""
+        poses, _ = self.state()
         if self.obstacles:
             xy = poses[:, :2][[r.in_space for r in self.robots]]
             for o in self.obstacles:
                 o.update(xy, self.robot_radius)
         self.contacts.clear_step()
-        for r in self.robots:
+        dt = self.dt
+        for r, (v, w), angle in zip(self.robots, cmd.tolist(), poses[:, 2].tolist(), strict=True):
+            r.v_cmd = v
+            r.w_cmd = w
             if r.in_space:
-                r.drive(self.dt)
+                r.drive(dt, angle)
+        self._chord = np.array([r.chord for r in self.robots])
+        self._sinc = np.array([r.sinc for r in self.robots])
         for _ in range(self.substeps):
             self.space.step(self.sub_dt)
             self.time += self.sub_dt
@@ -181,11 +255,11 @@ class World:
     def state(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Poses (n, 3) and odometry (n, 2) after the last step, read once and cached."""
         if self._state is None:
-            poses = self.poses()
-            self._state = (poses, self.velocities(poses))
+            self._state = self._read_robots()
         return self._state
 
     def remove_robot(self, index: int) -> None:
         """Takes a robot out of the world (``finished_robots="remove"``)."""
         self.robots[index].remove(self.space)
+        self._all_in_space = False
         self._state = None
