@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -110,14 +111,38 @@ class DriveLimits:
     def clamp_commands(
         self, now: NDArray[np.float64], target: NDArray[np.float64], dt: float
     ) -> NDArray[np.float64]:
-        """Vectorised :meth:`clamp_command` for (n, 2) arrays of (v, w)."""
-        v_t = np.clip(target[:, 0], self.v_min, self.v_max)
-        w_t = np.clip(target[:, 1], -self.w_max, self.w_max)
-        v = np.clip(v_t, now[:, 0] - self.a_brake * dt, now[:, 0] + self.a_lin * dt)
-        w = np.clip(w_t, now[:, 1] - self.alpha * dt, now[:, 1] + self.alpha * dt)
-        return np.column_stack(
-            [np.clip(v, self.v_min, self.v_max), np.clip(w, -self.w_max, self.w_max)]
-        )
+        """Vectorised :meth:`clamp_command` for (n, 2) arrays of (v, w) (one compiled loop)."""
+        return _clamp_commands(
+            np.ascontiguousarray(now, dtype=np.float64),
+            np.ascontiguousarray(target, dtype=np.float64),
+            self.v_min, self.v_max, self.w_max,
+            self.a_brake * dt, self.a_lin * dt, self.alpha * dt,
+        )  # fmt: skip
+
+
+@nb.njit(cache=True, inline="always")
+def _clip(x, lo, hi):
+    # np.clip's value: x itself when it equals a bound (so -0.0 stays -0.0)
+    if x < lo:
+        x = lo
+    if x > hi:
+        x = hi
+    return x
+
+
+@nb.njit(cache=True)
+def _clamp_commands(now, target, v_min, v_max, w_max, down, up, turn):
+    # the arithmetic of clamp_command, clipped as np.clip clips
+    n = now.shape[0]
+    out = np.empty((n, 2))
+    for i in range(n):
+        v_t = _clip(target[i, 0], v_min, v_max)
+        w_t = _clip(target[i, 1], -w_max, w_max)
+        v = _clip(v_t, now[i, 0] - down, now[i, 0] + up)
+        w = _clip(w_t, now[i, 1] - turn, now[i, 1] + turn)
+        out[i, 0] = _clip(v, v_min, v_max)
+        out[i, 1] = _clip(w, -w_max, w_max)
+    return out
 
 
 def decode_action(action: NDArray[np.floating], limits: DriveLimits) -> tuple[float, float]:

@@ -22,8 +22,8 @@ from typing import Any
 from acodwa_env.errors import CheckpointError, ConfigError
 
 FREE_KEYS = frozenset(
-    {"total_timesteps", "output", "progress_bar", "num_cpus", "torch_threads", "device",
-     "description", "checkpoint_every", "eval", "name"}
+    {"total_timesteps", "output", "progress_bar", "num_cpus", "vec_backend", "torch_threads",
+     "device", "description", "checkpoint_every", "eval", "name"}
 )  # fmt: skip
 """Top-level keys of the training config that a resume may change."""
 

@@ -1,11 +1,14 @@
 """Parameter-shared PPO over all robots: ``python -m agents.train configs/train/small.yaml``.
 
 One SB3 ``PPO`` actor-critic acts for every robot (each robot of each env copy is one slot of
-the vector env). Vectorisation is SuperSuit's: ``black_death_v3`` (finished robots keep a zero
-observation and zero reward until the episode ends, so the number of slots is constant), then
-``pettingzoo_env_to_vec_env_v1`` (one slot per robot), then SuperSuit's process-parallel
-concatenation (``concat_vec_envs_v1``'s machinery, ``num_cpus`` subprocesses) wrapped for SB3.
-Each env copy gets its own seed (``SeedSequence([seed, copy])``) at its first reset.
+the vector env). ``vec_backend: native`` (the default): the copies run as
+:func:`acodwa_env.vector_env` batches, one per process (``num_cpus``), through the SB3 adapter
+of ``agents.vec_env`` (a finished robot reports ``done`` and holds a zero slot until its copy
+resets). ``vec_backend: supersuit``: SuperSuit's ``black_death_v3`` (finished robots keep a
+zero observation and zero reward until the episode ends), then ``pettingzoo_env_to_vec_env_v1``
+(one slot per robot), then SuperSuit's process-parallel concatenation (``concat_vec_envs_v1``'s
+machinery, ``num_cpus`` subprocesses) wrapped for SB3. Each env copy gets its own seed at its
+first reset (``docs/rl.md``).
 
 Outputs in the run folder (``runs/train/<name>`` or ``--output``): ``config.yaml`` (the resolved
 config), ``checkpoints/ckpt_<steps>.zip`` (every ``checkpoint_every``), ``final_model.zip``,
@@ -92,7 +95,26 @@ def make_markov_env(config: dict[str, Any], agent: str, extra: dict[str, Any], s
 
 
 def make_vec_env(cfg: TrainConfig, config: EnvConfig, seed: int) -> Any:
-    """The SB3 vector env: n_envs copies x n_robots slots, stepped by num_cpus processes."""
+    """The SB3 vector env: n_envs copies x n_robots slots, stepped by num_cpus processes.
+
+    ``vec_backend: native`` (agent ``ppo``): :class:`acodwa_env.VectorWarehouse` batches, one
+    per process (``agents.vec_env``), copy ``i`` seeded ``s + i`` with ``s`` drawn from
+    ``SeedSequence([seed, 7])``. ``supersuit`` (and always for ``ppo_dwa``): one SuperSuit Markov
+    vector env per copy (:func:`make_supersuit_vec_env`).
+    """
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    if cfg.vec_backend == "supersuit" or cfg.agent != "ppo":
+        return make_supersuit_vec_env(cfg, config, seed)
+    from agents.vec_env import make_native_vec_env
+
+    base = int(np.random.SeedSequence([seed, 7]).generate_state(1)[0]) % (2**31)
+    processes = max(1, min(cfg.num_cpus, cfg.n_envs))
+    return VecMonitor(make_native_vec_env(cfg.n_envs, config.model_dump(), base, processes))
+
+
+def make_supersuit_vec_env(cfg: TrainConfig, config: EnvConfig, seed: int) -> Any:
+    """The SuperSuit vector env: black death + Markov vector env per copy, num_cpus processes."""
     from stable_baselines3.common.vec_env import VecMonitor
     from supersuit.vector.constructors import MakeCPUAsyncConstructor
     from supersuit.vector.sb3_vector_wrapper import SB3VecEnvWrapper

@@ -27,7 +27,6 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from acodwa_env.config import EnvConfig
-from acodwa_env.geometry import wrap_angles
 from acodwa_env.grid import OccupancyGrid
 
 if TYPE_CHECKING:
@@ -125,36 +124,43 @@ class ObservationBuilder:
         robots are observed with it (the vector env observes all its copies in one call).
         """
         p = poses[indices]
-        th = wrap_angles(p[:, 2])
-        th = np.where(th >= math.pi, -math.pi, th)
+        th = (p[:, 2] + math.pi) % (2.0 * math.pi) - math.pi  # geometry.wrap_angles, inlined
+        th[th >= math.pi] = -math.pi
         c, s = np.cos(th), np.sin(th)
-        d = goals[indices] - p[:, :2]
-        gx = np.clip(c * d[:, 0] + s * d[:, 1], -self.diag, self.diag)
-        gy = np.clip(-s * d[:, 0] + c * d[:, 1], -self.diag, self.diag)
-        v = np.clip(vel[indices, 0], self.v_lo, self.v_hi)
-        w = np.clip(vel[indices, 1], -self.w_max, self.w_max)
+        dx = goals[indices, 0] - p[:, 0]
+        dy = goals[indices, 1] - p[:, 1]
+        diag = self.diag
+        clip = np.clip
+        gx = clip(c * dx + s * dy, -diag, diag)
+        gy = clip(-s * dx + c * dy, -diag, diag)
+        v = clip(vel[indices, 0], self.v_lo, self.v_hi)
+        w = clip(vel[indices, 1], -self.w_max, self.w_max)
         x0, y0, x1, y1 = self.extent
-        x = np.clip(p[:, 0], x0, x1)
-        y = np.clip(p[:, 1], y0, y1)
-        lidar = np.clip(scans[indices], 0.0, self.range).astype(F32)
+        x = clip(p[:, 0], x0, x1)
+        y = clip(p[:, 1], y0, y1)
+        lidar = clip(scans[indices], 0.0, self.range).astype(F32)
+        m = len(indices)
         if self.config.observation == "flat":
-            tail = np.column_stack(
-                [
-                    gx / self.diag, gy / self.diag, v / max(self.v_hi, 1e-9), w / self.w_max,
-                    c, s, 2 * (x - x0) / (x1 - x0) - 1, 2 * (y - y0) / (y1 - y0) - 1,
-                ]
-            ).astype(F32)  # fmt: skip
-            parts = [lidar / F32(self.range), tail]
+            k = lidar.shape[1]
+            flat = np.empty((m, self.flat_dim), dtype=F32)
+            flat[:, :k] = lidar / F32(self.range)
+            tail = (
+                gx / diag, gy / diag, v / max(self.v_hi, 1e-9), w / self.w_max,
+                c, s, 2 * (x - x0) / (x1 - x0) - 1, 2 * (y - y0) / (y1 - y0) - 1,
+            )  # fmt: skip
+            for j, col in enumerate(tail):
+                flat[:, k + j] = col  # float64 -> float32, rounded as astype does
             if detections is not None and self.det_scale is not None:
                 det = detections[indices] / self.det_scale
-                parts.append(det.reshape(len(indices), -1).astype(F32))
-            return np.clip(np.concatenate(parts, axis=1), -1.0, 1.0)
-        out = {
-            "lidar": lidar,
-            "goal": np.column_stack([gx, gy]).astype(F32),
-            "velocity": np.column_stack([v, w]).astype(F32),
-            "pose": np.column_stack([x, y, th]).astype(F32),
-        }
+                flat[:, k + 8 :] = det.reshape(m, -1)
+            return np.clip(flat, -1.0, 1.0, out=flat)
+        goal = np.empty((m, 2), dtype=F32)
+        goal[:, 0], goal[:, 1] = gx, gy
+        velocity = np.empty((m, 2), dtype=F32)
+        velocity[:, 0], velocity[:, 1] = v, w
+        pose = np.empty((m, 3), dtype=F32)
+        pose[:, 0], pose[:, 1], pose[:, 2] = x, y, th
+        out = {"lidar": lidar, "goal": goal, "velocity": velocity, "pose": pose}
         if detections is not None:
             out["detections"] = detections[indices]
         return out

@@ -332,6 +332,18 @@ class WarehouseEnv(ParallelEnv):
             raise ActionError(
                 f"actions must be a dict agent -> array, got {type(actions).__name__}"
             )
+        agents = self.agents
+        if len(actions) == len(agents) and all(
+            type(actions.get(a)) is np.ndarray
+            and actions[a].shape == (2,)
+            and actions[a].dtype.kind == "f"
+            for a in agents
+        ):  # the common case, one float array per live agent: validated in one go
+            acts = np.array([actions[a] for a in agents], dtype=np.float64)
+            if np.isfinite(acts).all():
+                targets = np.zeros((self.config.n_robots, 2))
+                targets[self._alive] = decode_actions(acts, self.config.robot.limits)
+                return targets
         mapping = self.agent_name_mapping
         for name in actions:
             if name not in mapping:
