@@ -3,7 +3,7 @@
 :class:`WarehouseVecEnv` is a thin adapter: SB3's ``VecEnv`` calls map onto the batched core,
 whose slots (one per robot per copy) are SB3's envs. On a slot that finishes, SB3 gets
 ``done = True``, ``infos[slot]["terminal_observation"]`` (the last real observation) and
-``infos[slot]["TimeLimit.truncated"]`` (so PPO bootstraps truncated episodes); the finished
+``infos[slot]["TimeLimit.truncated"]``; the finished
 robot's slot then holds zero observations and rewards until its copy resets itself (the rule of
 ``docs/environment.md``). ``seed(s)`` seeds copy ``i`` with ``s + i`` at the next reset.
 
@@ -25,9 +25,18 @@ from acodwa_env.env.vector import VectorWarehouse, check_num_envs
 
 
 def sb3_infos(
-    terminated: np.ndarray, truncated: np.ndarray, info: dict[str, Any]
+    terminated: np.ndarray,
+    truncated: np.ndarray,
+    info: dict[str, Any],
+    bootstrap_truncated: bool = False,
 ) -> tuple[np.ndarray, list[dict[str, Any]]]:
-    """SB3's ``dones`` and per-slot infos from the core's step flags and infos."""
+    """SB3's ``dones`` and per-slot infos from the core's step flags and infos.
+
+    ``TimeLimit.truncated`` (SB3's cue to bootstrap the value of a truncated episode) is the
+    truncation flag with ``bootstrap_truncated``, else False: ``max_cycles`` then ends an
+    episode as a terminal state, as the SuperSuit backend does; on ``small.yaml`` that learned
+    faster per agent-step (``docs/rl.md``).
+    """
     dones = terminated | truncated
     infos: list[dict[str, Any]] = (
         [dict(i) for i in info["agents"]] if "agents" in info else [{} for _ in dones]
@@ -36,7 +45,9 @@ def sb3_infos(
         final = info["final_obs"]
         for s in np.flatnonzero(dones):
             infos[s]["terminal_observation"] = final[s]
-            infos[s]["TimeLimit.truncated"] = bool(truncated[s] and not terminated[s])
+            infos[s]["TimeLimit.truncated"] = bool(
+                bootstrap_truncated and truncated[s] and not terminated[s]
+            )
     return dones, infos
 
 
@@ -46,11 +57,15 @@ class WarehouseVecEnv(VecEnv):
     Args:
         num_envs: warehouse copies (SB3's ``num_envs`` is the slot count, copies x robots).
         config: the copies' env config (as for :func:`acodwa_env.parallel_env`).
+        bootstrap_truncated: let PPO bootstrap ``max_cycles`` truncations (:func:`sb3_infos`).
         **kwargs: config overrides, or ``infos="full"`` for per-slot infos.
     """
 
-    def __init__(self, num_envs: int, config: Any = None, **kwargs: Any) -> None:
+    def __init__(
+        self, num_envs: int, config: Any = None, bootstrap_truncated: bool = False, **kwargs: Any
+    ) -> None:
         self.core = VectorWarehouse(num_envs, config, **kwargs)
+        self.bootstrap_truncated = bootstrap_truncated
         super().__init__(
             self.core.num_envs, self.core.single_observation_space, self.core.single_action_space
         )
@@ -75,7 +90,7 @@ class WarehouseVecEnv(VecEnv):
     def step_wait(self) -> tuple[Any, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         """Steps every copy; finished copies reset themselves."""
         obs, rew, term, trunc, info = self.core.step(self._actions)
-        dones, infos = sb3_infos(term, trunc, info)
+        dones, infos = sb3_infos(term, trunc, info, self.bootstrap_truncated)
         return obs, rew.astype(np.float32), dones, infos
 
     def close(self) -> None:
@@ -140,10 +155,19 @@ class ProcessBatchVecEnv(VecEnv):
         config: the env config.
         processes: worker processes (batches); copies are split as evenly as possible, in order,
             so slot ``s`` is the same robot of the same copy as in :class:`WarehouseVecEnv`.
+        bootstrap_truncated: let PPO bootstrap ``max_cycles`` truncations (:func:`sb3_infos`).
         **kwargs: config overrides.
     """
 
-    def __init__(self, num_envs: int, config: Any, processes: int, **kwargs: Any) -> None:
+    def __init__(
+        self,
+        num_envs: int,
+        config: Any,
+        processes: int,
+        bootstrap_truncated: bool = False,
+        **kwargs: Any,
+    ) -> None:
+        self.bootstrap_truncated = bootstrap_truncated
         k = check_num_envs(num_envs)
         p = max(1, min(int(processes), k))
         probe = VectorWarehouse(1, config, **kwargs)
@@ -191,7 +215,7 @@ class ProcessBatchVecEnv(VecEnv):
         dones = []
         infos: list[dict[str, Any]] = []
         for _, _, term, trunc, info in parts:
-            d, i = sb3_infos(term, trunc, info)
+            d, i = sb3_infos(term, trunc, info, self.bootstrap_truncated)
             dones.append(d)
             infos.extend(i)
         return obs, rew, np.concatenate(dones), infos

@@ -197,6 +197,19 @@ def test_sb3_vec_env_spaces_shapes_and_autoreset_infos():
     venv.close()
 
 
+@pytest.mark.parametrize("bootstrap", [False, True])
+def test_sb3_truncation_is_bootstrapped_only_on_request(bootstrap):
+    venv = _sb3_env(bootstrap_truncated=bootstrap)
+    venv.seed(0)
+    venv.reset()
+    still = np.tile([-1.0, 0.0], (4, 1))  # v = v_min = 0: no arrival, only truncations
+    flags = []
+    for _ in range(41):
+        _, _, dones, infos = venv.step(still)
+        flags += [infos[s]["TimeLimit.truncated"] for s in np.flatnonzero(dones)]
+    assert len(flags) == 4 and all(f is bootstrap for f in flags)
+
+
 def test_sb3_vec_env_seed_repeats_and_copies_get_s_plus_i():
     a, b = _sb3_env(), _sb3_env()
     a.seed(7)
