@@ -53,6 +53,7 @@ class GoalDistance:
         self._cache: dict[tuple[int, int], NDArray[np.float64]] = {}
         self._stack_cells = np.zeros((0, 2), dtype=np.int64)
         self._stack = np.zeros((0, h, w))
+        self._stack_goals = b""
 
     def field(self, goal_cell: tuple[int, int]) -> NDArray[np.float64]:
         """Distance (h, w) from every cell to ``goal_cell`` (inf where unreachable)."""
@@ -70,13 +71,19 @@ class GoalDistance:
         g = self.grid
         if len(xy) == 0:
             return np.zeros(0)
-        cells = np.floor((goals - np.asarray(g.origin)) / g.resolution).astype(np.int64)
-        if cells.shape != self._stack_cells.shape or not np.array_equal(cells, self._stack_cells):
-            self._stack = np.stack([self.field((int(c[0]), int(c[1]))) for c in cells])
-            self._stack_cells = cells
+        goals = np.asarray(goals, dtype=np.float64)
+        key = goals.tobytes()
+        if key != self._stack_goals:  # the goals change rarely: their cells are found once
+            cells = np.floor((goals - np.asarray(g.origin)) / g.resolution).astype(np.int64)
+            if cells.shape != self._stack_cells.shape or not np.array_equal(
+                cells, self._stack_cells
+            ):
+                self._stack = np.stack([self.field((int(c[0]), int(c[1]))) for c in cells])
+                self._stack_cells = cells
+            self._stack_goals = key
         return _geodesic(
-            np.ascontiguousarray(xy, dtype=np.float64), np.asarray(goals, dtype=np.float64),
-            self._stack, g.resolution, g.origin[0], g.origin[1],
+            np.ascontiguousarray(xy, dtype=np.float64), goals, self._stack, g.resolution,
+            g.origin[0], g.origin[1],
         )  # fmt: skip
 
 
@@ -129,3 +136,43 @@ def reward_terms(
         "collision_obstacle": weights.collision_obstacle * float(events[2]),
         "time": weights.time,
     }
+
+
+def reward_term_array(
+    weights: RewardConfig,
+    progress: NDArray[np.float64],
+    reached: NDArray[np.bool_],
+    events: NDArray[np.int64],
+) -> NDArray[np.float64]:
+    """:func:`reward_terms` of m robots at once, one column per term of :data:`TERMS`.
+
+    Args:
+        weights: the term weights.
+        progress: (m,) shortest-path distance gained this step, m.
+        reached: (m,) whether each robot reached a goal this step.
+        events: (m, 3) new collision events (robot, static, obstacle).
+
+    Returns:
+        (m, 6) weighted values, each equal to the scalar function's bit for bit.
+    """
+    ev = events.astype(np.float64)
+    out = np.empty((len(progress), len(TERMS)))
+    out[:, 0] = weights.progress * progress
+    out[:, 1] = np.where(reached, weights.goal, 0.0)
+    out[:, 2] = weights.collision_robot * ev[:, 0]
+    out[:, 3] = weights.collision_static * ev[:, 1]
+    out[:, 4] = weights.collision_obstacle * ev[:, 2]
+    out[:, 5] = weights.time
+    return out
+
+
+def term_sums(terms: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The rewards (m,) of a :func:`reward_term_array`: terms summed left to right from 0.0.
+
+    The order and the start value are those of Python's ``sum`` over the terms, so a reward is
+    the same float whether summed here or from an info's ``reward_<term>`` values.
+    """
+    out = np.zeros(len(terms))
+    for k in range(terms.shape[1]):
+        out += terms[:, k]
+    return out
