@@ -11,7 +11,7 @@ stable-baselines3 names, the budget, the vectorisation and the logging/evaluatio
     seed: 0
     n_envs: 4                        # environment copies (each gives n_robots agent slots)
     num_cpus: 2                      # subprocesses that step them
-    vec_backend: native              # native (acodwa_env.vector_env batches) or supersuit
+    vec_backend: supersuit           # supersuit (default) or native (acodwa_env.vector_env batches)
     ppo: {learning_rate: 3.0e-4, n_steps: 256, batch_size: 512, ...}
 
 Unknown keys anywhere raise :class:`acodwa_env.errors.ConfigError` naming the key.
@@ -130,9 +130,10 @@ class TrainConfig(FrozenConfig):
     n_envs: int = Field(4, ge=1, le=256, description="environment copies")
     num_cpus: int = Field(2, ge=0, le=64, description="subprocesses (0/1: in-process)")
     vec_backend: Literal["native", "supersuit"] = Field(
-        "native",
-        description="native: acodwa_env.vector_env batches (agent ppo); supersuit: black death + "
-        "Markov vector env per copy (always used by ppo_dwa)",
+        "supersuit",
+        description="supersuit: black death + Markov vector env per copy (the default; always "
+        "used by ppo_dwa); native: acodwa_env.vector_env batches (agent ppo; 2.5x the "
+        "throughput, learning per agent-step not yet shown equal, docs/rl.md)",
     )
     torch_threads: int = Field(1, ge=1, le=64, description="torch intra-op threads")
     device: Literal["cpu", "auto", "cuda"] = Field("cpu", description="torch device")

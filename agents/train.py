@@ -1,11 +1,12 @@
 """Parameter-shared PPO over all robots: ``python -m agents.train configs/train/small.yaml``.
 
 One SB3 ``PPO`` actor-critic acts for every robot (each robot of each env copy is one slot of
-the vector env). ``vec_backend: native`` (the default): the copies run as
+the vector env). ``vec_backend: native`` (opt-in): the copies run as
 :func:`acodwa_env.vector_env` batches, one per process (``num_cpus``), through the SB3 adapter
 of ``agents.vec_env`` (a finished robot reports ``done`` and holds a zero slot until its copy
-resets). ``vec_backend: supersuit``: SuperSuit's ``black_death_v3`` (finished robots keep a
-zero observation and zero reward until the episode ends), then ``pettingzoo_env_to_vec_env_v1``
+resets). ``vec_backend: supersuit`` (the default, ``docs/rl.md``): SuperSuit's ``black_death_v3``
+(finished robots keep a zero observation and zero reward until the episode ends), then
+``pettingzoo_env_to_vec_env_v1``
 (one slot per robot), then SuperSuit's process-parallel concatenation (``concat_vec_envs_v1``'s
 machinery, ``num_cpus`` subprocesses) wrapped for SB3. Each env copy gets its own seed at its
 first reset (``docs/rl.md``).
