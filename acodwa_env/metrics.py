@@ -461,9 +461,9 @@ def deadlock_time(
     Samples k = 0..n are ``dt`` apart. The window ending at sample k (k ≥ w = round(window/dt))
     is stuck when every sample in it is active (goal unreached, not finished) and
     d_{k−w} − d_k < ``min_progress``. The deadlock time is dt times the number of sample
-    intervals covered by at least one stuck window: a robot that stands still for 12 s scores
-    12 s (plus the stretches of less than ``min_progress`` driving before and after it that the
-    stuck windows reach into), one that pauses for 4 s scores 0.
+    intervals covered by at least one stuck window (:func:`stuck_intervals`): a robot that stands
+    still for 12 s scores 12 s (plus the stretches of less than ``min_progress`` driving before
+    and after it that the stuck windows reach into), one that pauses for 4 s scores 0.
 
     Args:
         distance_to_goal: d_k, the distance to the goal in force at sample k, m.
@@ -475,16 +475,27 @@ def deadlock_time(
     Returns:
         The deadlock time, s.
     """
+    if not dt > 0:
+        raise ValueError(f"dt must be positive, got {dt!r}")
+    stuck = stuck_intervals(distance_to_goal, active, max(1, round(window / dt)), min_progress)
+    return float(np.count_nonzero(stuck) * dt)
+
+
+def stuck_intervals(
+    distance_to_goal: ArrayLike, active: ArrayLike, window: int, min_progress: float
+) -> NDArray[np.bool_]:
+    """Per sample interval k -> k+1 (n of them), whether a stuck window covers it.
+
+    The windows are those of :func:`deadlock_time`, ``window`` samples long.
+    """
     d = np.asarray(distance_to_goal, dtype=np.float64).ravel()
     a = np.asarray(active, dtype=bool).ravel()
     if d.shape != a.shape:
         raise ValueError(f"distance_to_goal {d.shape} and active {a.shape} differ")
-    if not dt > 0:
-        raise ValueError(f"dt must be positive, got {dt!r}")
-    w = max(1, round(window / dt))
+    w = window
     n = d.size - 1  # sample intervals
     if n < w:
-        return 0.0
+        return np.zeros(max(n, 0), dtype=bool)
     end = np.arange(w, n + 1)
     inactive = np.concatenate([[0], np.cumsum(~a)])
     all_active = inactive[end + 1] - inactive[end - w] == 0
@@ -492,7 +503,7 @@ def deadlock_time(
     cover = np.zeros(n + 1, dtype=np.int64)
     np.add.at(cover, stuck - w, 1)
     np.add.at(cover, stuck, -1)
-    return float(np.count_nonzero(np.cumsum(cover)[:n] > 0) * dt)
+    return np.cumsum(cover)[:n] > 0
 
 
 def turn_definition() -> str:

@@ -11,7 +11,8 @@ The ground truth (poses, velocities, the floor plan's exact outline) is used onl
 measure; the policies see what the evaluation runner gives them.
 
 Scenarios (``--scenario``): ``single`` runs one robot per episode on a random task (one episode
-per seed); ``fleet`` runs ``--robots`` robots with ``--workers`` walking workers in handling mode
+per seed); ``corner`` the paper's corner-to-corner task (the seed varies the policy only);
+``fleet`` runs ``--robots`` robots with ``--workers`` walking workers in handling mode
 for ``--steps`` steps. Layouts: a packaged name, an ASCII/MovingAI file, or ``file:cell_size``.
 
 Usage::
@@ -77,9 +78,9 @@ def shelf_outline(
 
 
 def parse_layout(spec: str) -> tuple[str, float]:
-    """``name`` or ``file[:cell_size]`` -> (layout, cell size)."""
+    """``name``, ``generated:<seed>`` or ``file[:cell_size]`` -> (layout, cell size)."""
     path, sep, cell = spec.rpartition(":")
-    return (path, float(cell)) if sep else (spec, 1.0)
+    return (path, float(cell)) if sep and Path(path).suffix else (spec, 1.0)
 
 
 def forensics_seed(seed: int, k: int) -> int:
@@ -125,6 +126,35 @@ def classify(ev: dict[str, Any]) -> str:
     return "unseen_turn" if abs(w) > 0.3 and v < 0.3 else "unseen_drive"
 
 
+#: the columns of one trace row (:func:`_trace_row`)
+TRACE_FIELDS = (
+    "step", "x", "y", "theta", "v_meas", "w_meas", "mode", "v_cmd", "w_cmd", "n_admissible",
+    "goal_distance", "escape", "plans", "nearest_robot",
+)  # fmt: skip
+
+
+def _trace_row(
+    step: int, i: int, policy: Any, ob: dict[str, Any], poses: np.ndarray
+) -> tuple[Any, ...]:
+    """One step of one robot for the stall forensics (the fields of :data:`TRACE_FIELDS`).
+
+    ``nearest_robot`` is the ground-truth centre distance to the nearest other robot (inf alone).
+    """
+    d = policy.decision
+    others = np.delete(poses[:, :2], i, axis=0)
+    near = float(np.hypot(*(others - poses[i, :2]).T).min()) if len(others) else math.inf
+    local = policy.local  # the DWA's escape mode or the tracker's back-off phase
+    escape = local.escape.mode if hasattr(local, "escape") else getattr(local, "phase", None)
+    goal = np.asarray(ob["goal"], dtype=np.float64)
+    v, w = (float(x) for x in ob["velocity"][:2])
+    x, y, th = (round(float(c), 3) for c in poses[i, :3])
+    return (
+        step, x, y, th, round(v, 3), round(w, 3), d.mode, round(d.v, 3), round(d.w, 3),
+        d.n_admissible, round(float(np.hypot(goal[0], goal[1])), 3), escape,
+        len(getattr(policy, "plans", [])), round(near, 3),
+    )  # fmt: skip
+
+
 def _approach(p: np.ndarray, v: np.ndarray, q: np.ndarray) -> float:
     """Speed of a body at p with velocity v towards the point q, m/s."""
     d = q - p
@@ -142,12 +172,20 @@ def run_one(
     n_workers: int,
     min_distance: float,
     overrides: dict[str, Any] | None = None,
+    trace: bool = False,
 ) -> dict[str, Any]:
-    """One episode: its contact events with context, and its outcome."""
+    """One episode: its contact events with context, and its outcome.
+
+    ``trace``: also return, per robot, one row per step (:data:`TRACE_FIELDS`), for the stall
+    forensics (``scripts/stall_forensics.py``).
+    """
     name, cell = parse_layout(layout)
     kw: dict[str, Any] = {"layout": name, "cell_size": cell, "max_cycles": steps, "infos": "full"}
     if scenario == "single":
         kw.update(n_robots=1, tasks={"mode": "single", "min_distance": min_distance})
+        kw["obstacles"] = {"n_workers": 0}
+    elif scenario == "corner":  # the paper's task (configs/env/paper_single.yaml)
+        kw.update(n_robots=1, tasks={"starts": [[0.5, 0.5, 0.0]], "goals": [[29.5, 29.5]]})
         kw["obstacles"] = {"n_workers": 0}
     else:
         kw.update(n_robots=n_robots, tasks={"mode": "handling", "min_distance": min_distance})
@@ -169,6 +207,7 @@ def run_one(
     tasks = dict.fromkeys(agents, 0)
     counts: Counter[str] = Counter()
     touching = {a: False for a in agents}
+    rows: dict[int, list[tuple[Any, ...]]] = {index[a]: [] for a in agents}
     for step in range(steps):
         if not env.agents:
             break
@@ -181,6 +220,9 @@ def run_one(
             d = pols[a].decision
             history[a].append((d.mode, d.v, d.w, d.predicted_clearance))
         measured = {a: np.asarray(obs[a]["velocity"], dtype=np.float64) for a in env.agents}
+        if trace:
+            for a in env.agents:
+                rows[index[a]].append(_trace_row(step, index[a], pols[a], obs[a], poses0))
         obs, _, _, _, infos = env.step(actions)
         poses1, _ = world.state()
         for a, info in infos.items():
@@ -233,6 +275,7 @@ def run_one(
         "policy": policy, "layout": Path(name).stem, "scenario": scenario, "seed": seed,
         "robots": len(agents), "events": events, "counts": dict(counts),
         "success": sum(reached.values()) / len(agents), "tasks": sum(tasks.values()),
+        "dt": dt, "trace": rows if trace else None,
     }  # fmt: skip
 
 
@@ -272,7 +315,8 @@ def table(results: list[dict[str, Any]], policies: list[str]) -> str:
     return "\n".join(lines)
 
 
-def _parse_seeds(s: str) -> list[int]:
+def parse_seeds(s: str) -> list[int]:
+    """``'0:10'`` (a range) or ``'0,1,2'`` -> the seeds."""
     if ":" in s:
         a, b = s.split(":")
         return list(range(int(a), int(b)))
@@ -284,7 +328,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--policies", default="aco_dwa,aco_dwa_fixed,astar_dwa,dwa")
     ap.add_argument("--layouts", default="paper_30x30", help="comma list of layout[:cell_size]")
-    ap.add_argument("--scenario", choices=("single", "fleet"), default="single")
+    ap.add_argument("--scenario", choices=("single", "corner", "fleet"), default="single")
     ap.add_argument("--seeds", default="0:10", help="'0:10' or '0,1,2'")
     ap.add_argument("--steps", type=int, default=1200, help="max control steps per episode")
     ap.add_argument("--robots", type=int, default=8, help="fleet size (fleet scenario)")
@@ -310,7 +354,7 @@ def main(argv: list[str] | None = None) -> int:
         (p, lay, args.scenario, s, args.steps, args.robots, args.workers, args.min_distance, over)
         for p in policies
         for lay in args.layouts.split(",")
-        for s in _parse_seeds(args.seeds)
+        for s in parse_seeds(args.seeds)
     ]
     t0 = time.perf_counter()
     if args.jobs > 1:

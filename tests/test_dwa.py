@@ -224,8 +224,9 @@ def test_empty_admissible_set_brakes_then_rotates():
     assert d.v == pytest.approx(1.9)
     for _ in range(25):  # standing still in front of the wall with the target behind it
         d = dwa.compute(pose, (0.0, 0.0), (15.0, 5.0), scan)
-    # facing the target, blocked by the floor plan alone: it yields by turning away from the wall
-    assert d.recovery == "yield" and d.v == 0.0 and abs(d.w) > 0
+    # facing the target, blocked by the floor plan alone: it turns to a heading it can drive
+    # out along (away from the wall)
+    assert d.recovery == "align" and d.v == 0.0 and abs(d.w) > 0
 
 
 def test_normalisation_modes():

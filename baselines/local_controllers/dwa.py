@@ -40,7 +40,7 @@ from baselines.local_controllers.critics import (
     field_at,
     make_critic,
 )
-from baselines.local_controllers.escape import StallEscape
+from baselines.local_controllers.escape import ADVANCE, StallEscape
 from baselines.local_controllers.objective import (
     NOMINAL_WEIGHTS,
     Decision,
@@ -366,13 +366,24 @@ class DynamicWindowController:
         stop (the first rollout sample at or past it) must keep the centre at least
         min(half diagonal + ``CONTACT_GUARD`` + 0.02 m, its distance now) from the floor plan;
         passing closer on the way (a corner) is left to the clearance checks.
+
+        A turn in place does not move the centre, so it always passes, and a robot whose every
+        moving candidate loses room (its centre already inside the half diagonal of a shelf
+        corner, rounding it into an aisle) would be left with turns in place for good: the
+        heading settles on the target and the robot stands. Then the moving candidates that lose
+        the least room (within 1 cm of the best of them) pass as well: the robot advances the
+        way that bends away from the floor plan.
         """
         fp = self.footprint
         room = math.hypot(0.5 * fp.length, 0.5 * fp.width) + CONTACT_GUARD + 0.02
         now = float(field_at(self.field, np.array(pose[0]), np.array(pose[1])))
         rows = np.arange(len(r))
         at_stop = field_at(self.field, r.x[rows, k], r.y[rows, k])
-        return at_stop >= min(room, now) - 1e-3
+        keeps = at_stop >= min(room, now) - 1e-3
+        moving = np.abs(r.v) >= 0.02
+        if moving.any() and not (keeps & moving).any():
+            keeps |= moving & (at_stop >= float(at_stop[moving].max()) - 0.01)
+        return keeps
 
     def brake_speed(self, pose: Sequence[float], scan: Scan) -> float:
         """Highest speed that still stops short of the dynamic obstacles ahead (``dynamic_brake``).
@@ -619,6 +630,60 @@ class DynamicWindowController:
     def end_stall(self) -> None:
         """Clears the stall timer (the escape is over)."""
         self._stall = 0.0
+
+    def clear_heading(self, pose: Sequence[float], bearing: float) -> float | None:
+        """The heading nearest ``bearing`` from which the robot can drive straight out.
+
+        Headings every 0.1 rad on both sides of ``bearing`` (nearest first, at most π away) are
+        tried; one qualifies when the turn in place to it keeps the body clear of the floor plan
+        over the whole sweep (no closer than ``CONTACT_GUARD``, or than now when already closer)
+        and a straight drive of ``ADVANCE`` m at 0.3 m/s from it is free of contact and
+        admissible (eq 15) for the inflated footprint. None: no such heading.
+        """
+        need = min(CONTACT_GUARD, self._body_clearance(pose) - 1e-3)
+        theta = float(pose[2])
+        gap = math.remainder(bearing - theta, 2 * math.pi)
+        turns = {
+            round(math.remainder(gap + side * o, 2 * math.pi), 3)
+            for o in np.arange(0.0, math.pi + 1e-9, 0.1)
+            for side in (1.0, -1.0)
+        }
+        # nearest the bearing first, then the smaller turn
+        order = sorted(turns, key=lambda d: (abs(math.remainder(d - gap, 2 * math.pi)), abs(d)))
+        u = np.array([0.3])
+        t_out = self.t[min(round(ADVANCE / 0.3 / self.dt), self.t.size - 1)]
+        for d in order:
+            sweep = theta + np.linspace(0.0, d, max(2, int(abs(d) / 0.05) + 1))[1:]
+            if min(self._body_clearance((pose[0], pose[1], h)) for h in sweep) <= need:
+                continue
+            drive = self._static((pose[0], pose[1], theta + d), u, np.zeros(1))
+            if drive.t_hit[0] > t_out and bool(self.admissible(drive)[0]):
+                return theta + d
+        return None
+
+    def _body_clearance(self, pose: Sequence[float]) -> float:
+        """Clearance of the un-inflated footprint at ``pose`` from the floor plan, m."""
+        r = self._body_evaluator()(pose, np.zeros(1), np.zeros(1), np.zeros((0, 2)))
+        assert r.start_clearance is not None, "the evaluator gives the start clearance"
+        return float(r.start_clearance)
+
+    def advance_speed(self, pose: Sequence[float], u: float, scan: Scan | None) -> float:
+        """The fastest admissible straight drive at most one acceleration step above ``u``.
+
+        Straight candidates up to min(u + a_lin·Δt, 0.3 m/s), free of contact over the horizon
+        against the floor plan (and, with a scan and ``dynamic_ttc``, the dynamic obstacles)
+        and admissible (eq 15). 0: none moves.
+        """
+        top = min(u + self.limits.a_lin * self.dt, 0.3)
+        v = np.linspace(0.0, top, 7)[1:]
+        r = self._static(pose, v, np.zeros(v.size))
+        ok = self.admissible(r) & ~np.isfinite(r.t_hit)
+        if scan is not None and len(scan.dynamic_points):
+            dyn = self.evaluate(pose, v, np.zeros(v.size), scan)
+            ok &= self.admissible(dyn)
+            if self.dynamic_ttc is not None:
+                ok &= self._dynamic_safe(pose, dyn, scan)
+        return float(v[ok].max()) if ok.any() else 0.0
 
     def in_place(
         self,

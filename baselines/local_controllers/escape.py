@@ -5,7 +5,11 @@ A robot that stalls (the admissible set empty, or standing still although it wan
 times out. The modes and what the robot does in each:
 
 - ``"turn"``: turn in place towards the target, the way whose whole sweep is clear;
-- ``"blocked"``: neither turn is clear (a transient mode that picks the next one);
+- ``"blocked"``: neither turn is clear, or the robot faces the target and cannot advance (a
+  transient mode that picks the next one);
+- ``"align"``: turn in place to the heading nearest the target bearing from which the robot
+  can drive straight ahead (the way into a narrow passage or past a shelf corner);
+- ``"advance"``: drive straight ahead from that heading until it is out of the tight spot;
 - ``"yield"``: drive the admissible candidate with the most room ahead, away from the others;
 - ``"stand"``: wait;
 - ``"force"``: after ``force_after`` escapes at one place, turn in place the way that touches
@@ -30,7 +34,10 @@ from baselines.local_controllers.objective import Decision
 from baselines.local_controllers.rollouts import Rollouts
 from baselines.local_controllers.scan import Scan
 
-EscapeMode = Literal["turn", "blocked", "yield", "stand", "force"]
+#: distance driven straight ahead after an alignment turn before the DWA decides again, m
+ADVANCE = 0.6
+
+EscapeMode = Literal["turn", "blocked", "align", "advance", "yield", "stand", "force"]
 
 
 class EscapeHost(Protocol):
@@ -85,6 +92,14 @@ class EscapeHost(Protocol):
         """Clears the stall timer."""
         ...
 
+    def clear_heading(self, pose: Sequence[float], bearing: float) -> float | None:
+        """The heading nearest ``bearing`` reachable by a clear turn with a clear drive ahead."""
+        ...
+
+    def advance_speed(self, pose: Sequence[float], u: float, scan: Scan | None) -> float:
+        """The fastest admissible straight drive from the commanded speed ``u`` (0: none)."""
+        ...
+
 
 class StallEscape:
     """The escape's state: its mode, turn direction, phase time and repeated escapes.
@@ -116,6 +131,9 @@ class StallEscape:
         self.time = 0.0
         self.count = 0
         self.origin = (math.inf, math.inf)
+        self.heading = 0.0  # the "align" target heading
+        self.start = (0.0, 0.0)  # where the "advance" began
+        self.speed = 0.0  # the "advance" speed commanded last, m/s
 
     def step(
         self,
@@ -176,13 +194,41 @@ class StallEscape:
                 return ctrl.in_place(pose, self.turn * rate, r, n_ok, weights, "rotate")
             self.mode = "blocked"
         if self.mode == "blocked":
-            if self.count > self.force_after:
+            self.time = ctrl.dt
+            aligned = None
+            if not ctrl.dynamic_near(pose, scan):  # the floor plan alone blocks
+                aligned = ctrl.clear_heading(pose, pose[2] + bearing)
+            if aligned is not None:  # a heading to drive out from: turn to it, then drive
+                self.mode, self.heading = "align", aligned
+                self.turn = 1.0 if math.remainder(aligned - pose[2], 2 * math.pi) >= 0 else -1.0
+            elif self.count > self.force_after:
                 self.mode, self.turn = "force", 0.0
-            elif not ctrl.dynamic_near(pose, scan):  # the floor plan alone blocks: make room
+            elif not ctrl.dynamic_near(pose, scan):  # make room
                 self.mode = "yield"
             else:
                 self.mode = "yield" if self.rng.random() < self.yield_probability else "stand"
-            self.time = ctrl.dt
+        if self.mode == "align":
+            err = math.remainder(self.heading - pose[2], 2 * math.pi)
+            if abs(err) < 0.05 or (abs(err) < 0.15 and abs(w_c) < 0.1):
+                self.mode, self.time, self.speed = "advance", ctrl.dt, 0.0
+                self.start = (float(pose[0]), float(pose[1]))
+            else:  # braking-limited: |ω| ≤ √(2·α·|err|) stops at the heading
+                self.turn = 1.0 if err > 0 else -1.0
+                stop = math.sqrt(2.0 * ctrl.limits.alpha * abs(err)) - ctrl.limits.alpha * ctrl.dt
+                w = self.turn * max(min(rate, stop), 0.1)
+                if ctrl.turn_clear(pose, np.array([w]), None, body=True)[0]:
+                    return ctrl.in_place(pose, w, r, n_ok, weights, "align")
+                self.mode = "yield"
+        if self.mode == "advance":
+            u = self.speed = ctrl.advance_speed(pose, self.speed, scan)
+            driven = math.hypot(pose[0] - self.start[0], pose[1] - self.start[1])
+            if u <= 0.0 or driven >= ADVANCE:
+                self.mode = None
+                ctrl.end_stall()
+                return None
+            traj = np.vstack([[pose[0], pose[1]]] * 2)
+            ctrl.last = Decision(u, 0.0, traj, len(r), n_ok, weights, {}, "advance")
+            return ctrl.last
         if self.mode == "force":  # the last resort: turn the way a dynamic obstacle is hit later
             spins = np.array([rate, -rate])
             room = ctrl.turn_clear(pose, spins, None, body=True)  # never into the floor plan

@@ -1,0 +1,71 @@
+"""Closed-loop stall regressions of the DWA stacks (docs/planners_local.md, stall forensics).
+
+Two tight spots where a DWA robot stopped making progress without touching anything:
+
+- rounding a shelf corner into an aisle of the generated tuning layout 0, the centre came inside
+  the half diagonal of the corner; the turn-room rule then kept only the turns in place, which
+  cannot give the room back, and the robot stood facing the aisle (turn, yield, drive back,
+  stand again: not at the goal after 60 s). Now the candidates that lose the least room pass
+  and it drives into the aisle;
+- a robot spawned with its front at a shelf corner (``tests/layouts/corner_turn_12x10.txt``,
+  0.5 m cells) faced its target but could not advance; the escape turned it away (yield) and
+  the objective turned it back, for good. Now the escape turns it to the nearest heading from
+  which a straight drive is clear and drives out ("align", "advance").
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+import acodwa_env
+from baselines.registry import make_policy
+
+CORNER = Path(__file__).parent / "layouts" / "corner_turn_12x10.txt"
+
+
+def _run(
+    policy: str,
+    layout: str,
+    start: tuple[float, float, float],
+    goal: tuple[float, float],
+    steps: int,
+    cell_size: float = 1.0,
+) -> tuple[int, bool, set[str]]:
+    """Shelf events, arrival and the controller modes of one robot's run."""
+    env = acodwa_env.parallel_env(
+        layout=layout, cell_size=cell_size, n_robots=1, max_cycles=steps, infos="full",
+        tasks={"starts": [list(start)], "goals": [list(goal)]}, obstacles={"n_workers": 0},
+    )  # fmt: skip
+    obs, infos = env.reset(seed=0)
+    pol = make_policy(policy)
+    pol.reset(infos["robot_0"]["context"], seed=0)
+    events, reached, modes = 0, False, set()
+    while env.agents:
+        obs, _, _, _, infos = env.step({a: pol.act(obs[a]) for a in env.agents})
+        assert pol.decision is not None
+        modes.add(pol.decision.mode)
+        for info in infos.values():
+            events += info["collisions"]["static"]
+            reached |= info["reached_goal"]
+    env.close()
+    return events, reached, modes
+
+
+def test_astar_dwa_rounds_a_shelf_corner_into_an_aisle():
+    """The tuning task of layout 0, seed 0: 37 s now; before, not at the goal after 60 s."""
+    events, reached, _ = _run(
+        "astar_dwa", "generated:0", (21.75, 0.75, 2.736), (28.75, 27.25), steps=500
+    )
+    assert events == 0
+    assert reached, "the robot did not arrive within 50 s"
+
+
+@pytest.mark.parametrize("policy", ["astar_dwa", "aco_dwa"])
+def test_front_at_a_shelf_corner_aligns_and_drives_out(policy):
+    events, reached, modes = _run(
+        policy, str(CORNER), (8.12, 3.2, 1.2), (7.25, 9.0), steps=250, cell_size=0.5
+    )
+    assert events == 0
+    assert reached, f"{policy} did not leave the corner within 25 s (modes {sorted(modes)})"
