@@ -38,6 +38,7 @@ from baselines.local_controllers.critics import (
     Footprint,
     Rollouts,
     field_at,
+    footprint_clearance,
     make_critic,
 )
 from baselines.local_controllers.escape import ADVANCE, StallEscape
@@ -367,22 +368,28 @@ class DynamicWindowController:
         min(half diagonal + ``CONTACT_GUARD`` + 0.02 m, its distance now) from the floor plan;
         passing closer on the way (a corner) is left to the clearance checks.
 
-        A turn in place does not move the centre, so it always passes, and a robot whose every
-        moving candidate loses room (its centre already inside the half diagonal of a shelf
-        corner, rounding it into an aisle) would be left with turns in place for good: the
-        heading settles on the target and the robot stands. Then the moving candidates that lose
-        the least room (within 1 cm of the best of them) pass as well: the robot advances the
-        way that bends away from the floor plan.
+        A stop that is not roomy still passes when the robot could drive on from it: the
+        inflated footprint stays clear along a straight drive of ``ADVANCE`` m from the stop
+        pose. A robot running along a shelf face closer than the half diagonal (rounding a shelf
+        corner into an aisle, or passing a gap beside its edge) is not trapped, and without this
+        every moving candidate lost room: only the turns in place passed, which cannot give it
+        back, and the robot stood facing the aisle. A front towards a kink fails both tests.
         """
         fp = self.footprint
         room = math.hypot(0.5 * fp.length, 0.5 * fp.width) + CONTACT_GUARD + 0.02
         now = float(field_at(self.field, np.array(pose[0]), np.array(pose[1])))
         rows = np.arange(len(r))
-        at_stop = field_at(self.field, r.x[rows, k], r.y[rows, k])
-        keeps = at_stop >= min(room, now) - 1e-3
-        moving = np.abs(r.v) >= 0.02
-        if moving.any() and not (keeps & moving).any():
-            keeps |= moving & (at_stop >= float(at_stop[moving].max()) - 0.01)
+        xs, ys, th = r.x[rows, k], r.y[rows, k], r.theta[rows, k]
+        keeps = field_at(self.field, xs, ys) >= min(room, now) - 1e-3
+        tight = ~keeps
+        if tight.any():
+            s = np.linspace(0.1, ADVANCE, 6)
+            c, sn = np.cos(th[tight])[:, None], np.sin(th[tight])[:, None]
+            ahead = footprint_clearance(
+                xs[tight][:, None] + s * c, ys[tight][:, None] + s * sn,
+                np.repeat(th[tight][:, None], s.size, axis=1), fp, self.field, np.zeros((0, 2)),
+            )  # fmt: skip
+            keeps[tight] = ahead.min(axis=1) >= 0.0
         return keeps
 
     def brake_speed(self, pose: Sequence[float], scan: Scan) -> float:
