@@ -69,3 +69,36 @@ def test_front_at_a_shelf_corner_aligns_and_drives_out(policy):
     )
     assert events == 0
     assert reached, f"{policy} did not leave the corner within 25 s (modes {sorted(modes)})"
+
+
+def test_escape_turn_slows_down_to_stop_at_the_target_bearing():
+    """An escape turn towards a target 2.5 rad away hands over slow enough to stop facing it.
+
+    The turn used to end at full rate (2.5 rad/s): stopping from there takes ω²/(2α) ≈ 1 rad at
+    α = 3 rad/s², and the objective, which may brake only α·Δt per decision, spun the robot once
+    round before it drove (measured near a goal on the tuning layout 0).
+    """
+    import math
+
+    import numpy as np
+    from test_dwa import open_context, scan_for
+
+    from acodwa_env.kinematics import unicycle_step
+    from baselines.local_controllers.dwa import DynamicWindowController
+
+    ctx = open_context()
+    d = DynamicWindowController()
+    d.reset(ctx)
+    x, y, th, w_c = 5.0, 5.0, 0.0, 0.0
+    target = (5.0 - 4.0 * math.cos(0.6), 5.0 + 4.0 * math.sin(0.6))  # 2.54 rad to the left
+    r = d.evaluate((x, y, th), np.zeros(1), np.zeros(1), scan_for(ctx, (x, y, th)))
+    for _ in range(80):
+        dec = d._escape((x, y, th), w_c, target, r, d.weights, 0, scan_for(ctx, (x, y, th)))
+        if dec is None:
+            break
+        x, y, th = (float(a) for a in unicycle_step(x, y, th, 0.0, dec.w, 0.1))
+        w_c = dec.w
+    assert dec is None, "the escape turn never ended"
+    left = abs(math.remainder(math.atan2(target[1] - y, target[0] - x) - th, 2 * math.pi))
+    overshoot = w_c * w_c / (2 * d.limits.alpha)  # the turn still to come while braking
+    assert overshoot < left + d.turn_done, f"hands over at {w_c:.2f} rad/s, {left:.2f} rad left"

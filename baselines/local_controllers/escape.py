@@ -191,7 +191,9 @@ class StallEscape:
             clear = ctrl.turn_clear(pose, np.array([sign * rate, -sign * rate]), scan)
             if clear.any():
                 self.turn = sign if clear[0] else -sign
-                return ctrl.in_place(pose, self.turn * rate, r, n_ok, weights, "rotate")
+                left = abs(bearing) if self.turn * bearing >= 0 else 2 * math.pi - abs(bearing)
+                w = self.turn * _braked(rate, left, ctrl)
+                return ctrl.in_place(pose, w, r, n_ok, weights, "rotate")
             self.mode = "blocked"
         if self.mode == "blocked":
             self.time = ctrl.dt
@@ -212,10 +214,9 @@ class StallEscape:
             if abs(err) < 0.05 or (abs(err) < 0.15 and abs(w_c) < 0.1):
                 self.mode, self.time, self.speed = "advance", ctrl.dt, 0.0
                 self.start = (float(pose[0]), float(pose[1]))
-            else:  # braking-limited: |ω| ≤ √(2·α·|err|) stops at the heading
+            else:
                 self.turn = 1.0 if err > 0 else -1.0
-                stop = math.sqrt(2.0 * ctrl.limits.alpha * abs(err)) - ctrl.limits.alpha * ctrl.dt
-                w = self.turn * max(min(rate, stop), 0.1)
+                w = self.turn * _braked(rate, abs(err), ctrl)
                 if ctrl.turn_clear(pose, np.array([w]), None, body=True)[0]:
                     return ctrl.in_place(pose, w, r, n_ok, weights, "align")
                 self.mode = "yield"
@@ -252,3 +253,13 @@ class StallEscape:
             ctrl.last = Decision(vb, wb, traj, len(r), n_ok, weights, {}, "yield", margin)
             return ctrl.last
         return ctrl.in_place(pose, 0.0, r, n_ok, weights, "wait")
+
+
+def _braked(rate: float, left: float, ctrl: EscapeHost) -> float:
+    """A turn rate that can still stop within ``left`` radians: min(rate, √(2·α·left) − α·Δt).
+
+    At least 0.1 rad/s. A turn at full rate that ends when the robot faces its target overshoots
+    by ω²/(2α) (about 1 rad from 2.5 rad/s) and the objective then spins the robot round.
+    """
+    alpha = ctrl.limits.alpha
+    return max(min(rate, math.sqrt(2.0 * alpha * left) - alpha * ctrl.dt), 0.1)
