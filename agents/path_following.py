@@ -35,8 +35,8 @@ from acodwa_env.grid import Cell, OccupancyGrid
 from acodwa_env.policy import EpisodeContext
 from baselines.global_planners.base import GlobalPlanner
 from baselines.local_controllers.scan import process_scan, static_distance_field
-from baselines.navigation_policy import _nearest_free
-from baselines.registry import _global_planner, load_planner_config
+from baselines.navigation_policy import nearest_free
+from baselines.registry import build_global_planner, load_planner_config
 
 #: Segments searched after the last projection (a path does not jump further in one step).
 WINDOW = 8
@@ -88,7 +88,7 @@ class PathFollower:
             )
         self.planner_name = planner
         self.key = f"{planner}:{sorted(dict(planner_overrides or {}).items())}"
-        self.planner: GlobalPlanner = _global_planner(cfg.global_planner)
+        self.planner: GlobalPlanner = build_global_planner(cfg.global_planner)
         nav = cfg.navigation
         self.inflation_margin = nav.inflation_margin if nav.inflate else None
         self.replan_block_time = nav.replan_block_time
@@ -125,8 +125,8 @@ class PathFollower:
         blocked: NDArray[np.float64] | None = None,
     ) -> None:
         grid = self.grid
-        start = _nearest_free(grid, grid.world_to_cell(*position))
-        goal = _nearest_free(grid, grid.world_to_cell(*self.goal))
+        start = nearest_free(grid, grid.world_to_cell(*position))
+        goal = nearest_free(grid, grid.world_to_cell(*self.goal))
         assert self.context is not None
         key = (self.key, self.context.layout.name, start, goal)
         if blocked is not None and blocked.size:

@@ -132,7 +132,7 @@ def _local_seed(seed: int | None, agent: str) -> list[int] | None:
     return [int(seed), zlib.crc32(agent.encode()), 0xD3A]
 
 
-def _nearest_free(grid: OccupancyGrid, cell: Cell) -> Cell:
+def nearest_free(grid: OccupancyGrid, cell: Cell) -> Cell:
     """The free cell nearest to ``cell`` (itself if free)."""
     if grid.is_free(cell):
         return cell
@@ -304,8 +304,8 @@ class NavigationPolicy:
             self.path = None
             return
         grid = self.grid
-        start = _nearest_free(grid, grid.world_to_cell(*position))
-        goal = _nearest_free(grid, grid.world_to_cell(*self.goal))
+        start = nearest_free(grid, grid.world_to_cell(*position))
+        goal = nearest_free(grid, grid.world_to_cell(*self.goal))
         if blocked is not None and blocked.size:
             occ = grid.occupied.copy()
             for x, y in blocked:

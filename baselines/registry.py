@@ -164,7 +164,8 @@ def _construct(kind: str, registry: dict[str, Any], spec: ComponentSpec, **extra
     return cls(**spec.params, **extra)
 
 
-def _global_planner(spec: ComponentSpec) -> Any:
+def build_global_planner(spec: ComponentSpec) -> Any:
+    """The global planner a planner config names (``astar``, ``aco``, ``ga``), with its params."""
     # importing the modules registers "astar", "aco" and "ga"
     for mod in ("astar", "aco", "ga"):
         importlib.import_module(f"baselines.global_planners.{mod}")
@@ -276,6 +277,6 @@ def make_policy(name: str, **overrides: Any) -> Policy:
             raise ConfigError(f"policy {name!r}: weights adapters need local_controller 'dwa'")
         extra["weight_adapter"] = _construct("weight adapter", WEIGHT_ADAPTERS, cfg.weights)
     local = _construct("local controller", LOCAL_CONTROLLERS, cfg.local_controller, **extra)
-    planner = None if cfg.global_planner is None else _global_planner(cfg.global_planner)
+    planner = None if cfg.global_planner is None else build_global_planner(cfg.global_planner)
     policy_name = Path(name).stem if name.endswith((".yaml", ".yml")) else name
     return NavigationPolicy(planner, local, name=policy_name, **cfg.navigation.model_dump())
