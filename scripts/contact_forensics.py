@@ -323,6 +323,14 @@ def parse_seeds(s: str) -> list[int]:
     return [int(x) for x in s.split(",")]
 
 
+def run_jobs(fn: Any, jobs: list[tuple], n_jobs: int) -> list[dict[str, Any]]:
+    """``fn(*job)`` for every job, on ``n_jobs`` processes when more than one, in job order."""
+    if n_jobs > 1:
+        with ProcessPoolExecutor(n_jobs) as ex:
+            return list(ex.map(fn, *zip(*jobs, strict=True)))
+    return [fn(*j) for j in jobs]
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -357,11 +365,7 @@ def main(argv: list[str] | None = None) -> int:
         for s in parse_seeds(args.seeds)
     ]
     t0 = time.perf_counter()
-    if args.jobs > 1:
-        with ProcessPoolExecutor(args.jobs) as ex:
-            results = list(ex.map(run_one, *zip(*jobs, strict=True)))
-    else:
-        results = [run_one(*j) for j in jobs]
+    results = run_jobs(run_one, jobs, args.jobs)
     if args.events:
         for r in results:
             for e in r["events"]:

@@ -256,8 +256,10 @@ def provenance(folder: Path, meta: Mapping[str, Any]) -> tuple[str, list[str]]:
     return line, changed
 
 
-def build(folder: Path, *, allow_stale: bool = False) -> str:
-    """The generated part of docs/results.md.
+def load_run(
+    folder: Path, *, allow_stale: bool = False
+) -> tuple[dict[str, Any], str, list[str], dict]:
+    """A run folder's metadata, provenance line, changed packages and episode means.
 
     Raises:
         EvaluationError: when the folder lacks its results or metadata, or when the run's code
@@ -274,14 +276,29 @@ def build(folder: Path, *, allow_stale: bool = False) -> str:
             f"({', '.join(changed)}); rerun the experiment at HEAD, or pass --allow-stale to "
             "write a report marked as stale"
         )
-    means = rep.episode_means(read_csv_rows(folder / "results.csv"))
+    return meta, prov, changed, rep.episode_means(read_csv_rows(folder / "results.csv"))
+
+
+def ordered_policies(means: Mapping) -> list[str]:
+    """The run's policies: the paper's stacks in their order, then the others sorted."""
+    policies = [p for p in POLICIES if any(p == q for _, q in means)]
+    return policies + sorted({q for _, q in means} - set(policies))
+
+
+def build(folder: Path, *, allow_stale: bool = False) -> str:
+    """The generated part of docs/results.md.
+
+    Raises:
+        EvaluationError: when the folder lacks its results or metadata, or when the run's code
+            differs from this checkout's and ``allow_stale`` is not given.
+    """
+    meta, prov, changed, means = load_run(folder, allow_stale=allow_stale)
     scenarios = sorted(
         {s for s, _ in means},
         key=lambda s: (s not in SINGLE, SINGLE.index(s) if s in SINGLE else 0,
                        int(re.sub(r"\D", "", s) or 0), s),
     )  # fmt: skip
-    policies = [p for p in POLICIES if any(p == q for _, q in means)]
-    policies += sorted({q for _, q in means} - set(policies))
+    policies = ordered_policies(means)
     n_eps = {k: len(v.get("success", {})) for k, v in means.items()}
     stale = f" (STALE: made by other code in {', '.join(changed)})" if changed else ""
     experiment = meta.get("config", {}).get("experiment_file") or "configs/experiments/paper.yaml"
@@ -358,20 +375,9 @@ def build_generalization(folder: Path, *, allow_stale: bool = False) -> str:
     Raises:
         EvaluationError: as :func:`build`.
     """
-    for name in ("metadata.json", "results.csv"):
-        if not (folder / name).is_file():
-            raise EvaluationError(f"{folder / name} is missing; is {folder} a run folder?")
-    meta = json.loads((folder / "metadata.json").read_text())
-    prov, changed = provenance(folder, meta)
-    if changed and not allow_stale:
-        raise EvaluationError(
-            f"{folder} was made by code that differs from this checkout "
-            f"({', '.join(changed)}); rerun the experiment at HEAD, or pass --allow-stale"
-        )
-    means = rep.episode_means(read_csv_rows(folder / "results.csv"))
+    meta, prov, changed, means = load_run(folder, allow_stale=allow_stale)
     scenarios = sorted({s for s, _ in means}, key=lambda s: (not s.endswith("_single"), s))
-    policies = [p for p in POLICIES if any(p == q for _, q in means)]
-    policies += sorted({q for _, q in means} - set(policies))
+    policies = ordered_policies(means)
     n_eps = {k: len(v.get("success", {})) for k, v in means.items()}
     stale = f" (STALE: made by other code in {', '.join(changed)})" if changed else ""
     out = [

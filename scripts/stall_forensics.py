@@ -21,7 +21,6 @@ import json
 import sys
 import time
 from collections import Counter
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +30,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 
-from contact_forensics import TRACE_FIELDS, parse_seeds, run_one  # noqa: E402
+from contact_forensics import TRACE_FIELDS, parse_seeds, run_jobs, run_one  # noqa: E402
 
 from acodwa_env.metrics import DEADLOCK_PROGRESS, DEADLOCK_WINDOW, stuck_intervals  # noqa: E402
 
@@ -220,11 +219,7 @@ def main(argv: list[str] | None = None) -> int:
         for s in parse_seeds(args.seeds)
     ]
     t0 = time.perf_counter()
-    if args.jobs > 1:
-        with ProcessPoolExecutor(args.jobs) as ex:
-            results = list(ex.map(run_traced, *zip(*jobs, strict=True)))
-    else:
-        results = [run_traced(*j) for j in jobs]
+    results = run_jobs(run_traced, jobs, args.jobs)
     if args.stalls:
         for r in results:
             for s in r["stalls"]:
