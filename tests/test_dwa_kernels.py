@@ -123,6 +123,32 @@ def test_kernel_equals_the_reference_on_random_scenes():
     assert admissible > 200  # the choice itself was compared on most scenes
 
 
+def test_turn_room_kernel_equals_the_reference_near_shelves():
+    """The braking-stop room check of the clearance floor: kernel and numpy reference agree on
+    every needed candidate, both outcomes occur, and unneeded candidates are never kept."""
+    rng = np.random.default_rng(5)
+    kept = dropped = 0
+    for _ in range(40):
+        ctx = _random_context(rng)
+        fast, ref = _pair(clearance_floor=0.02)
+        fast.reset(ctx)
+        ref.reset(ctx)
+        free = np.argwhere(~ctx.layout.grid.occupied)
+        iy, ix = free[rng.integers(len(free))]
+        pose = (ix + rng.uniform(0, 1), iy + rng.uniform(0, 1), rng.uniform(-math.pi, math.pi))
+        v, w = fast.sample(rng.uniform(0.0, 1.5), rng.uniform(-1.0, 1.0))
+        r = ref._static(pose, v, w)
+        k = ref._stop_sample(r)
+        need = rng.random(len(v)) < 0.8
+        a = fast._keeps_turn_room(pose, r, k, need)
+        b = ref._keeps_turn_room(pose, r, k)
+        assert np.array_equal(a[need], b[need])
+        assert not a[~need].any()
+        kept += int(b[need].sum())
+        dropped += int((~b[need]).sum())
+    assert kept > 100 and dropped > 100  # both branches, and the straight drive, were compared
+
+
 def _smooth_field(rng, h, w):
     yy, xx = np.mgrid[0:h, 0:w] * 0.05
     f = 0.5 + 0.4 * np.sin(xx * rng.uniform(0.5, 3)) * np.cos(yy * rng.uniform(0.5, 3))
@@ -142,8 +168,7 @@ def test_skipped_probes_never_change_a_clearance_even_at_the_field_border():
         vals = _smooth_field(rng, 60, 80)
         if trial % 4 == 0:
             vals = kernels.as_float_field(rng.normal(0.3, 0.3, (60, 80)))  # steep: G large
-        slope = kernels.field_slope(vals, 0.05)
-        schedule = kernels.probe_schedule(probes, slope, 0.05)
+        slope, reach = kernels.edge_bound(probes, vals, 0.05)
         x0, y0 = rng.uniform(-0.5, 4.5), rng.uniform(-0.5, 3.5)  # the field is 4 x 3 m
         v, w = rng.uniform(0, 1.5, 30), rng.uniform(-1.5, 1.5, 30)
         w[:3] = 0.0
@@ -155,7 +180,7 @@ def test_skipped_probes_never_change_a_clearance_even_at_the_field_border():
         )  # fmt: skip
         ref = kernels.rollout_clearance(*common)
         out = kernels.candidate_kernel(
-            *common, *schedule, fp.inflation, 1.0, 1.0, 0.5, 1.5, math.nan, 0.1, 2.5, 3.0, True
+            *common, slope, reach, fp.inflation, 1.0, 1.0, 0.5, 1.5, math.nan, 0.1, 2.5, 3.0, True
         )
         for a, b in zip(out[:5], (*ref[:4], ref[5]), strict=True):
             assert np.array_equal(a, b)
@@ -164,17 +189,11 @@ def test_skipped_probes_never_change_a_clearance_even_at_the_field_border():
     assert skipped > 20
 
 
-def test_probe_schedule_reads_every_probe_after_its_parents():
-    probes = Footprint(0.7, 0.5, 0.05, 3).corners
-    order, par, slack, reach = kernels.probe_schedule(probes, 1.0, 0.05)
-    assert sorted(order.tolist()) == list(range(len(probes)))
-    seen: set[int] = set()
-    for p in order.tolist():
-        if par[p, 0] >= 0:
-            assert {int(par[p, 0]), int(par[p, 1])} <= seen
-            assert slack[p, 0] == pytest.approx(np.hypot(*(probes[p] - probes[par[p, 0]])))
-        seen.add(p)
-    assert (par[[0, 12, 13, 25], 0] == -1).all()  # the corners are always read
+def test_edge_bound_is_the_field_slope_and_the_probes_reach():
+    fp = Footprint(0.7, 0.5, 0.05, 3)
+    vals = _smooth_field(np.random.default_rng(2), 40, 50)
+    slope, reach = kernels.edge_bound(fp.corners, vals, 0.05)
+    assert slope == kernels.field_slope(vals, 0.05)
     assert reach == pytest.approx(math.hypot(0.4, 0.3) + 0.05)
 
 

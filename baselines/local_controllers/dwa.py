@@ -357,7 +357,11 @@ class DynamicWindowController:
         return np.minimum(k, r.t.size - 1)
 
     def _keeps_turn_room(
-        self, pose: Sequence[float], r: Rollouts, k: NDArray[np.int64]
+        self,
+        pose: Sequence[float],
+        r: Rollouts,
+        k: NDArray[np.int64],
+        need: NDArray[np.bool_] | None = None,
     ) -> NDArray[np.bool_]:
         """Candidates that stop (after eq 15's reaction and braking) where the body can turn.
 
@@ -374,12 +378,22 @@ class DynamicWindowController:
         corner into an aisle, or passing a gap beside its edge) is not trapped, and without this
         every moving candidate lost room: only the turns in place passed, which cannot give it
         back, and the robot stood facing the aisle. A front towards a kink fails both tests.
+
+        ``need``: only these candidates matter to the caller (the others may come out False).
+        With ``scoring="kernel"`` and the numba backend,
+        :func:`~baselines.local_controllers.kernels.turn_room_kernel` evaluates just those, with
+        the arithmetic of the numpy code below (the reference).
         """
         fp = self.footprint
         room = math.hypot(0.5 * fp.length, 0.5 * fp.width) + CONTACT_GUARD + 0.02
         now = float(field_at(self.field, np.array(pose[0]), np.array(pose[1])))
         rows = np.arange(len(r))
         xs, ys, th = r.x[rows, k], r.y[rows, k], r.theta[rows, k]
+        if self.scoring == "kernel" and self.backend == "numba":
+            need = np.ones(len(r), dtype=bool) if need is None else need
+            return self._evaluator().turn_room(
+                xs, ys, th, need, now, room, np.linspace(0.1, ADVANCE, 6)
+            )
         keeps = field_at(self.field, xs, ys) >= min(room, now) - 1e-3
         tight = ~keeps
         if tight.any():
@@ -480,7 +494,7 @@ class DynamicWindowController:
             # turns in place are left to eq 15's angular condition: turning a 0.7 x 0.5 m box in
             # a 2 m aisle sweeps its inflated corners to the shelf faces
             roomy = ok & ((r.min_clearance >= floor - 1e-9) | (np.abs(r.v) < 0.02))
-            roomy &= self._keeps_turn_room(pose, r, self._stop_sample(r))
+            roomy &= self._keeps_turn_room(pose, r, self._stop_sample(r), roomy)
             if roomy.any():
                 ok = roomy
         if self.hard_speed_cap and speed_cap is not None:  # a limit, not only a soft term

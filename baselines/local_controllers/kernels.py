@@ -31,15 +31,20 @@ DYN_EXACT = 0.5
 @njit(cache=True, inline="always")
 def _field(values, ox, oy, res, x, y):
     # bilinear between sample centres (as critics.field_at); 0 outside the field
+    # one division per axis: floor(u) >= w is u >= w for the integer w, and u - 0.5 is the
+    # reference's (x - ox) / res - 0.5 (the same rounding)
     h, w = values.shape
-    if x < ox or y < oy or math.floor((x - ox) / res) >= w or math.floor((y - oy) / res) >= h:
+    ux = (x - ox) / res
+    uy = (y - oy) / res
+    if not (x >= ox and y >= oy and ux < w and uy < h):
         return 0.0
-    fx = (x - ox) / res - 0.5
-    fy = (y - oy) / res - 0.5
+    fx = ux - 0.5
+    fy = uy - 0.5
     ix, iy = math.floor(fx), math.floor(fy)
     tx, ty = fx - ix, fy - iy
-    x0, x1 = min(max(ix, 0), w - 1), min(max(ix + 1, 0), w - 1)
-    y0, y1 = min(max(iy, 0), h - 1), min(max(iy + 1, 0), h - 1)
+    ix_, iy_ = int(ix), int(iy)
+    x0, x1 = min(max(ix_, 0), w - 1), min(max(ix_ + 1, 0), w - 1)
+    y0, y1 = min(max(iy_, 0), h - 1), min(max(iy_ + 1, 0), h - 1)
     bottom = (1.0 - tx) * float(values[y0, x0]) + tx * float(values[y0, x1])
     top = (1.0 - tx) * float(values[y1, x0]) + tx * float(values[y1, x1])
     return (1.0 - ty) * bottom + ty * top
@@ -83,35 +88,71 @@ def _pose_clearance(
 
 
 @njit(cache=True, inline="always")
-def _static_clearance_pruned(
-    x, y, c, s, offsets, radius, probes, values, ox, oy, res, order, par, slack, reach, lb
-):
-    # the static part of _pose_clearance, bit-identical, skipping the edge probes that provably
-    # read more than the minimum so far (see probe_schedule); lb: scratch, one entry a probe
+def _probe(values, ox, oy, res, x, y, c, s, probes, p):
+    # the field at edge probe p of the pose, as _pose_clearance reads it
+    bx, by = probes[p, 0], probes[p, 1]
+    return _field(values, ox, oy, res, x + bx * c - by * s, y + bx * s + by * c)
+
+
+@njit(cache=True, inline="always")
+def _run_min(values, ox, oy, res, x, y, c, s, probes, lo, hi, f_lo, f_hi, m, g, prune):
+    # min(m, reads of probes lo+1 .. hi-1) on a straight edge between the read probes lo, hi;
+    # skipped when the segment's Lipschitz bound (f_lo + f_hi − g·length)/2 exceeds m
+    if hi - lo < 2:
+        return m
+    if prune:
+        length = math.hypot(probes[hi, 0] - probes[lo, 0], probes[hi, 1] - probes[lo, 1])
+        if 0.5 * (f_lo + f_hi - g * length) - 1e-9 > m:
+            return m
+    for p in range(lo + 1, hi):
+        m = min(m, _probe(values, ox, oy, res, x, y, c, s, probes, p))
+    return m
+
+
+@njit(cache=True, inline="always")
+def _edge_min(values, ox, oy, res, x, y, c, s, probes, lo, hi, m, g, prune):
+    # min(m, the reads of an edge's probes lo .. hi): both corners, then the interior unless
+    # the segment bound skips it, else the middle probe and each half the same way
+    f_lo = _probe(values, ox, oy, res, x, y, c, s, probes, lo)
+    f_hi = _probe(values, ox, oy, res, x, y, c, s, probes, hi)
+    m = min(m, f_lo, f_hi)
+    if hi - lo < 2:
+        return m
+    if prune:
+        length = math.hypot(probes[hi, 0] - probes[lo, 0], probes[hi, 1] - probes[lo, 1])
+        if 0.5 * (f_lo + f_hi - g * length) - 1e-9 > m:
+            return m
+    mid = (lo + hi) // 2
+    f_mid = _probe(values, ox, oy, res, x, y, c, s, probes, mid)
+    m = min(m, f_mid)
+    m = _run_min(values, ox, oy, res, x, y, c, s, probes, lo, mid, f_lo, f_mid, m, g, prune)
+    return _run_min(values, ox, oy, res, x, y, c, s, probes, mid, hi, f_mid, f_hi, m, g, prune)
+
+
+@njit(cache=True, inline="always")
+def _static_clearance_edges(x, y, c, s, offsets, radius, probes, values, ox, oy, res, slope,
+                            reach):  # fmt: skip
+    # the static part of _pose_clearance, bit-identical, skipping runs of edge probes that
+    # provably read more than the minimum so far (see edge_bound); the circles first
     h, w = values.shape
     m = math.inf
     for o in range(offsets.size):
         q = _field(values, ox, oy, res, x + offsets[o] * c, y + offsets[o] * s) - radius
         m = min(m, q)
     # the Lipschitz bound holds inside the field (0 outside): prune only when every probe is in
-    inside = (
+    prune = (
         x - ox >= reach and y - oy >= reach and ox + w * res - x >= reach
         and oy + h * res - y >= reach
     )  # fmt: skip
     # |Δf| <= G·(|Δx| + |Δy|) and a body-frame offset d turns into |Δx| + |Δy| <= d·(|c| + |s|)
-    turn = abs(c) + abs(s)
-    for idx in range(order.size):
-        p = order[idx]
-        a, b = par[p, 0], par[p, 1]
-        if inside and a >= 0:
-            bound = max(lb[a] - turn * slack[p, 0], lb[b] - turn * slack[p, 1]) - 1e-9
-            if bound > m:
-                lb[p] = bound
-                continue
-        bx, by = probes[p, 0], probes[p, 1]
-        q = _field(values, ox, oy, res, x + bx * c - by * s, y + bx * s + by * c)
-        lb[p] = q
-        m = min(m, q)
+    g = slope * (abs(c) + abs(s))
+    k = probes.shape[0]
+    if k >= 2 and k % 2 == 0:
+        half = k // 2
+        m = _edge_min(values, ox, oy, res, x, y, c, s, probes, 0, half - 1, m, g, prune)
+        return _edge_min(values, ox, oy, res, x, y, c, s, probes, half, k - 1, m, g, prune)
+    for p in range(k):
+        m = min(m, _probe(values, ox, oy, res, x, y, c, s, probes, p))
     return m
 
 
@@ -188,14 +229,13 @@ def _first_hit(row, t, c0, margin):
 @njit(cache=True)
 def candidate_kernel(
     x0, y0, th0, v, w, t, offsets, radius, probes, hl, hw, values, ox, oy, res, pts, pvel, infl,
-    rate, order, par, slack, reach_in, margin, tx, ty, reach, c_max, speed_cap, reaction, a_brake,
-    alpha, angular,
+    rate, slope, reach_in, margin, tx, ty, reach, c_max, speed_cap, reaction, a_brake, alpha,
+    angular,
 ):  # fmt: skip
     """The whole candidate evaluation of a DWA decision in one call.
 
-    :func:`rollout_clearance` (arguments as there, and the probe schedule ``order, par,
-    slack, reach_in`` of :func:`probe_schedule`: the same clearances, fewer field reads), then
-    per candidate what
+    :func:`rollout_clearance` (arguments as there, and ``slope, reach_in`` of
+    :func:`edge_bound`: the same clearances, fewer field reads), then per candidate what
     :class:`~baselines.local_controllers.rollouts.RolloutEvaluator` derives from it (first
     contact with the floor plan, ``margin`` being the footprint inflation, and with the
     dynamic points; d_free of eq 15), the clearance and velocity critics, the geometry of the
@@ -219,7 +259,6 @@ def candidate_kernel(
     ths = np.empty((n, nt))
     cl = np.empty((n, nt))
     cld = np.empty((n, nt))
-    lb = np.empty(probes.shape[0])
     s0, c0_ = math.sin(th0), math.cos(th0)
     for i in range(n):
         vi, wi = v[i], w[i]
@@ -227,10 +266,9 @@ def candidate_kernel(
             tk = t[k]
             x, y, th, c, s = _arc(x0, y0, th0, s0, c0_, vi, wi, tk)
             xs[i, k], ys[i, k], ths[i, k] = x, y, th
-            m = _static_clearance_pruned(
-                x, y, c, s, offsets, radius, probes, values, ox, oy, res, order, par, slack,
-                reach_in, lb,
-            )  # fmt: skip
+            m = _static_clearance_edges(
+                x, y, c, s, offsets, radius, probes, values, ox, oy, res, slope, reach_in
+            )
             cl[i, k], cld[i, k] = _dynamic_clearance(
                 x, y, c, s, tk, hl, hw, pts, pvel, infl, rate, m
             )
@@ -295,6 +333,43 @@ def candidate_kernel(
         xs, ys, ths, cl, c0, min_cl, t_hit, d_free, t_dyn, min_dyn, h_dy, h_dx, h_psi, s_clear,
         s_vel, ok,
     )  # fmt: skip
+
+
+@njit(cache=True)
+def turn_room_kernel(
+    xs, ys, th, need, now, room, s, offsets, radius, probes, values, ox, oy, res
+):  # fmt: skip
+    """``DynamicWindowController._keeps_turn_room`` for the candidates in ``need``.
+
+    Per candidate, its stop pose (``xs, ys, th``, the rollout sample at the braking stop) keeps
+    the turn room when the field there is at least min(``room``, ``now``) − 1 mm (``now``: the
+    field at the robot), or when the inflated footprint (circles ``offsets, radius`` and edge
+    ``probes``, as :func:`_pose_clearance`) stays clear (>= 0) at every distance of ``s`` along
+    a straight drive from it. Candidates outside ``need`` are False (not evaluated): the caller
+    keeps only candidates in ``need``. The same arithmetic as the numpy reference.
+    """
+    n = xs.size
+    keeps = np.zeros(n, dtype=np.bool_)
+    limit = min(room, now) - 1e-3
+    none = np.zeros((0, 2))
+    for i in range(n):
+        if not need[i]:
+            continue
+        if _field(values, ox, oy, res, xs[i], ys[i]) >= limit:
+            keeps[i] = True
+            continue
+        c, sn = math.cos(th[i]), math.sin(th[i])
+        clear = True
+        for j in range(s.size):
+            m, _ = _pose_clearance(
+                xs[i] + s[j] * c, ys[i] + s[j] * sn, c, sn, 0.0, offsets, radius, probes, 0.0,
+                0.0, values, ox, oy, res, none, none, 0.0, 0.0,
+            )  # fmt: skip
+            if m < 0.0:
+                clear = False
+                break
+        keeps[i] = clear
+    return keeps
 
 
 @njit(cache=True, inline="always")
@@ -434,56 +509,33 @@ def field_slope(values: NDArray[np.float32], resolution: float) -> float:
     return max(dx, dy) / resolution * (1.0 + 1e-12)
 
 
-def probe_schedule(
-    probes: NDArray[np.float64], slope: float, resolution: float
-) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64], float]:
-    """The order in which the candidate kernel reads the edge probes, and what it may skip.
+def edge_bound(
+    probes: NDArray[np.float64], values: NDArray[np.float32], resolution: float
+) -> tuple[float, float]:
+    """What lets the candidate kernel skip edge probes: the field's slope and the border reach.
 
-    The probes of each edge (``Footprint.corners``: two runs of equal length) are read by
-    bisection: both ends (the corners) first, then the middle, the middles of the halves, and so
-    on. A
-    later probe p has two already handled parents a, b (the ends of its interval); the field
-    there is at least lb[a] − G·‖p − a‖·(|cos θ| + |sin θ|) (lb: the value read, or the bound
-    of a skipped probe; G of :func:`field_slope`; 1e-9 less against rounding), and when the
-    larger of the two bounds exceeds the pose's minimum so far, p cannot lower the minimum and
-    is skipped. The clearance is then exactly the one of reading every probe.
+    The probes of each edge (``Footprint.corners``: two runs of equal length, front then rear
+    edge, evenly spaced on a straight segment) are read as: both corners; then, unless skipped,
+    the middle probe; then the interior of each half unless skipped. The reads along a segment
+    from a to b are at least (f(a) + f(b) − G·‖b − a‖·(|cos θ| + |sin θ|))/2 (a body-frame
+    offset d turns into |Δx| + |Δy| ≤ d·(|cos θ| + |sin θ|) in the world, and the field changes
+    by at most G·(|Δx| + |Δy|), G of :func:`field_slope`), so a run whose bound (1e-9 less
+    against rounding) exceeds the pose's minimum so far (circles, then the probes read) cannot
+    lower it and is skipped. The clearance is then exactly the one of reading every probe. The
+    bound holds only between points inside the field (it reads 0 outside): a pose closer to
+    the field's border than the returned reach reads every probe.
 
     Args:
-        probes: (k, 2) probe offsets in the body frame, k even (front then rear edge).
-        slope: G of :func:`field_slope`.
-        resolution: field spacing, m (the margin kept to the field's border).
+        probes: (k, 2) probe offsets in the body frame.
+        values: the distance field.
+        resolution: field spacing, m.
 
     Returns:
-        The read order (k,), the parents (k, 2) (−1: always read), the slack G·distance
-        (k, 2), and the distance from the pose to the field's border beyond which every probe
-        lies inside the field.
+        G, and the distance from the pose to the field's border beyond which every probe lies
+        inside the field.
     """
-    k = probes.shape[0]
-    runs = [range(0, k // 2), range(k // 2, k)] if k >= 2 and k % 2 == 0 else [range(k)]
-    order: list[int] = []
-    par = np.full((k, 2), -1, dtype=np.int64)
-    slack = np.zeros((k, 2))
-    for run in runs:
-        idx = list(run)
-        if not idx:
-            continue
-        order.extend(dict.fromkeys((idx[0], idx[-1])))  # the corners: read always
-        spans = [(0, len(idx) - 1)]
-        while spans:
-            nxt = []
-            for lo, hi in spans:
-                if hi - lo < 2:
-                    continue
-                m = (lo + hi) // 2
-                p, a, b = idx[m], idx[lo], idx[hi]
-                order.append(p)
-                par[p] = (a, b)
-                for j, q in enumerate((a, b)):
-                    slack[p, j] = slope * float(np.hypot(*(probes[p] - probes[q])))
-                nxt += [(lo, m), (m, hi)]
-            spans = nxt
-    reach = float(np.hypot(probes[:, 0], probes[:, 1]).max()) + resolution if k else 0.0
-    return np.array(order, dtype=np.int64), par, slack, reach
+    reach = float(np.hypot(probes[:, 0], probes[:, 1]).max()) + resolution if len(probes) else 0.0
+    return field_slope(values, resolution), reach
 
 
 def warm_up() -> None:
@@ -494,12 +546,13 @@ def warm_up() -> None:
     rollout_clearance(0.0, 0.0, 0.0, f, f, f + 0.1, f, 0.3, z2, 0.4, 0.3, vals, 0.0, 0.0, 0.05,
                       z2, z2, 0.0, 0.0)  # fmt: skip
     crossings_kernel(0.0, 0.0, np.zeros((1, 1)), np.zeros((1, 1)), z2, z2 + 1.0)
-    order, par, slack, reach = probe_schedule(z2, 1.0, 0.05)
     candidate_kernel(0.0, 0.0, 0.0, f, f, f + 0.1, f, 0.3, z2, 0.4, 0.3, vals, 0.0, 0.0, 0.05,
-                     z2, z2, 0.0, 0.0, order, par, slack, reach, 0.05, 1.0, 0.0, 1.0, 1.5,
-                     math.nan, 0.1, 1.0, 1.0, True)  # fmt: skip
+                     z2, z2, 0.0, 0.0, 1.0, 0.5, 0.05, 1.0, 0.0, 1.0, 1.5, math.nan, 0.1, 1.0,
+                     1.0, True)  # fmt: skip
     choose_kernel(np.zeros((1, 1)), np.ones(1, dtype=np.bool_), np.ones(1), np.zeros(1))
     grid_kernel(0.0, 1.0, -1.0, 1.0, 2, 3, 0.0)
+    turn_room_kernel(f, f, f, np.ones(1, dtype=np.bool_), 1.0, 0.5, f + 0.1, f, 0.3, z2, vals,
+                     0.0, 0.0, 0.05)  # fmt: skip
     gap_deposit_kernel(0.0, 0.0, np.zeros((1, 1)), np.zeros((1, 1)), z2, z2 + 1.0,
                        np.ones(1, dtype=np.bool_), np.zeros(1))  # fmt: skip
 

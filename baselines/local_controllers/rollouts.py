@@ -123,9 +123,7 @@ class RolloutEvaluator:
         self._probes = np.ascontiguousarray(footprint.corners, dtype=np.float64)
         self._origin = (float(field.origin[0]), float(field.origin[1]))
         self._resolution = float(field.resolution)
-        self._schedule = kernels.probe_schedule(
-            self._probes, kernels.field_slope(self._values, self._resolution), self._resolution
-        )
+        self._bound = kernels.edge_bound(self._probes, self._values, self._resolution)
 
     def __call__(
         self,
@@ -224,7 +222,7 @@ class RolloutEvaluator:
          s_vel, ok) = kernels.candidate_kernel(
             x0, y0, th0, v, w, self.t, self._offsets, fp.radius, self._probes, fp.half_length,
             fp.half_width, self._values, self._origin[0], self._origin[1], self._resolution, pts,
-            vel, float(self.dynamic_inflation), float(self.inflation_rate), *self._schedule,
+            vel, float(self.dynamic_inflation), float(self.inflation_rate), *self._bound,
             fp.inflation,
             float(terms.target[0]), float(terms.target[1]), reach, terms.c_max, cap,
             terms.reaction, terms.a_brake, terms.alpha, terms.angular,
@@ -234,6 +232,38 @@ class RolloutEvaluator:
         heading = np.pi - np.abs(wrap_angles(np.arctan2(h_dy, h_dx) - h_psi))
         ok &= np.isfinite(heading)
         return r, {"heading": heading, "clearance": s_clear, "velocity": s_vel}, ok
+
+    def turn_room(
+        self,
+        xs: NDArray[np.float64],
+        ys: NDArray[np.float64],
+        th: NDArray[np.float64],
+        need: NDArray[np.bool_],
+        now: float,
+        room: float,
+        distances: NDArray[np.float64],
+    ) -> NDArray[np.bool_]:
+        """:func:`~baselines.local_controllers.kernels.turn_room_kernel` on this footprint/field.
+
+        Args:
+            xs: (n,) stop-pose x of the candidates.
+            ys: (n,) stop-pose y.
+            th: (n,) stop-pose headings.
+            need: (n,) the candidates to evaluate (the others come out False).
+            now: the field at the robot, m.
+            room: the turn room, m.
+            distances: the straight-drive distances checked from a stop without room, m.
+
+        Returns:
+            (n,) whether each needed stop keeps the room or can drive on.
+        """
+        return kernels.turn_room_kernel(
+            np.ascontiguousarray(xs, dtype=np.float64), np.ascontiguousarray(ys, dtype=np.float64),
+            np.ascontiguousarray(th, dtype=np.float64), np.ascontiguousarray(need, dtype=np.bool_),
+            float(now), float(room), np.ascontiguousarray(distances, dtype=np.float64),
+            self._offsets, self.footprint.radius, self._probes, self._values, self._origin[0],
+            self._origin[1], self._resolution,
+        )  # fmt: skip
 
     def _first_hit(
         self, clear: NDArray[np.float64], c0: float, margin: float
