@@ -163,7 +163,7 @@ def test_skipped_probes_never_change_a_clearance_even_at_the_field_border():
     fp = Footprint(0.7, 0.5, 0.05, 3)
     offsets, probes = np.ascontiguousarray(fp.offsets), np.ascontiguousarray(fp.corners)
     t = np.arange(1, 21) * 0.1
-    skipped = 0
+    skipped = ended = 0
     for trial in range(40):
         vals = _smooth_field(rng, 60, 80)
         if trial % 4 == 0:
@@ -182,11 +182,17 @@ def test_skipped_probes_never_change_a_clearance_even_at_the_field_border():
         out = kernels.candidate_kernel(
             *common, slope, reach, fp.inflation, 1.0, 1.0, 0.5, 1.5, math.nan, 0.1, 2.5, 3.0, True
         )
-        for a, b in zip(out[:5], (*ref[:4], ref[5]), strict=True):
+        # every probe read, then the rollout ended at its first contact (inf after it)
+        hit = ref[3] <= kernels._hit_threshold(ref[5], fp.inflation)
+        first = np.where(hit.any(axis=1), hit.argmax(axis=1), t.size)
+        after = np.arange(t.size)[None, :] > first[:, None]
+        clear, dyn = np.where(after, np.inf, ref[3]), np.where(after, np.inf, ref[4])
+        for a, b in zip(out[:5], (*ref[:3], clear, ref[5]), strict=True):
             assert np.array_equal(a, b)
-        assert np.array_equal(out[9], ref[4].min(axis=1))  # the dynamic clearance
+        assert np.array_equal(out[9], dyn.min(axis=1))  # the dynamic clearance
         skipped += int(slope < 2.0)
-    assert skipped > 20
+        ended += int(after.any())
+    assert skipped > 20 and ended > 20
 
 
 def test_edge_bound_is_the_field_slope_and_the_probes_reach():

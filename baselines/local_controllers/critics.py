@@ -155,15 +155,17 @@ class Rollouts:
         y: (n, T) y positions.
         theta: (n, T) headings (unwrapped).
         start: start pose (x, y, theta).
-        clearance: (n, T) footprint clearance at each sample (negative = overlap), metres.
-        min_clearance: (n,) minimum over the trajectory, metres.
+        clearance: (n, T) footprint clearance at each sample (negative = overlap), metres;
+            inf after the first contact ``t_hit`` (the trajectory ends there).
+        min_clearance: (n,) minimum over the trajectory (up to its first contact), metres.
         t_hit: (n,) first time the clearance is <= 0 (inf if never), s.
         d_free: (n,) arc length travelled up to the last sample before the contact, metres
             (inf if none) (eq 15).
         t_hit_dynamic: (n,) first time the clearance to the predicted *dynamic* points alone is
-            a hit (inf if never; same "deeper than now" rule as ``t_hit``), or None.
-        min_dynamic_clearance: (n,) minimum clearance to the predicted dynamic points (capped:
-            exact below ~0.5 m), or None.
+            a hit up to ``t_hit`` (inf if never; same "deeper than now" rule as ``t_hit``), or
+            None.
+        min_dynamic_clearance: (n,) minimum clearance to the predicted dynamic points up to
+            ``t_hit`` (capped: exact below ~0.5 m), or None.
         start_clearance: the footprint clearance at the start pose, m, or None.
     """
 

@@ -211,15 +211,20 @@ def rollout_clearance(
 
 
 @njit(cache=True, inline="always")
-def _first_hit(row, t, c0, margin):
-    # RolloutEvaluator._first_hit for one candidate: index of the first hit sample, -1 if none
+def _hit_threshold(c0, margin):
+    # RolloutEvaluator._first_hit's threshold: a hit is a clearance at or below it
     touch = -margin + CONTACT_GUARD
     if c0 > 0.0:
-        thr = 0.0
-    elif c0 > touch:
-        thr = max(c0 - 0.01, touch)
-    else:
-        thr = c0 - 1e-3
+        return 0.0
+    if c0 > touch:
+        return max(c0 - 0.01, touch)
+    return c0 - 1e-3
+
+
+@njit(cache=True, inline="always")
+def _first_hit(row, t, c0, margin):
+    # RolloutEvaluator._first_hit for one candidate: index of the first hit sample, -1 if none
+    thr = _hit_threshold(c0, margin)
     for k in range(t.size):
         if row[k] <= thr:
             return k
@@ -260,22 +265,28 @@ def candidate_kernel(
     cl = np.empty((n, nt))
     cld = np.empty((n, nt))
     s0, c0_ = math.sin(th0), math.cos(th0)
+    c0, c0d = _pose_clearance(
+        x0, y0, c0_, s0, 0.0, offsets, radius, probes, hl, hw, values, ox, oy, res, pts, pvel,
+        infl, rate,
+    )  # fmt: skip
+    thr = _hit_threshold(c0, margin)
     for i in range(n):
         vi, wi = v[i], w[i]
+        ended = False  # the rollout ends at its first contact: no clearance after it
         for k in range(nt):
             tk = t[k]
             x, y, th, c, s = _arc(x0, y0, th0, s0, c0_, vi, wi, tk)
             xs[i, k], ys[i, k], ths[i, k] = x, y, th
+            if ended:
+                cl[i, k], cld[i, k] = math.inf, math.inf
+                continue
             m = _static_clearance_edges(
                 x, y, c, s, offsets, radius, probes, values, ox, oy, res, slope, reach_in
             )
             cl[i, k], cld[i, k] = _dynamic_clearance(
                 x, y, c, s, tk, hl, hw, pts, pvel, infl, rate, m
             )
-    c0, c0d = _pose_clearance(
-        x0, y0, c0_, s0, 0.0, offsets, radius, probes, hl, hw, values, ox, oy, res, pts, pvel,
-        infl, rate,
-    )  # fmt: skip
+            ended = cl[i, k] <= thr
     min_cl = np.empty(n)
     t_hit = np.empty(n)
     d_free = np.empty(n)

@@ -137,7 +137,10 @@ class RolloutEvaluator:
 
         A candidate "hits" where its clearance is <= 0; when the robot is already in contact
         (pushed, or a worker walked into it) only going deeper than now counts, so that motions
-        that free the robot stay admissible.
+        that free the robot stay admissible. A rollout ends at its first hit: the clearances
+        after it (static and dynamic) are inf, and the minima, the dynamic first contact and
+        the dynamic minimum cover the rollout up to that sample (where the robot would be
+        against the obstacle; eq 15 keeps only candidates that stop before it).
         """
         x0, y0, th0 = float(pose[0]), float(pose[1]), float(pose[2])
         pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
@@ -176,6 +179,9 @@ class RolloutEvaluator:
                 )[0]
             )  # fmt: skip
         t_hit = self._first_hit(clear, c0, fp.inflation)
+        after = self.t[None, :] > t_hit[:, None]  # the rollout ends at its first contact
+        clear[after] = np.inf
+        cdyn[after] = np.inf
         t_free = last_free_time(t_hit, self.t)
         d_free = np.where(np.isfinite(t_hit), np.abs(v) * np.where(np.isfinite(t_hit), t_free, 0.0),
                           np.inf)  # fmt: skip
