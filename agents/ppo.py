@@ -170,6 +170,44 @@ def check_context(meta: Mapping[str, Any], context: EpisodeContext, source: str)
         )
 
 
+def predict(model: Any, obs: NDArray[np.float32], deterministic: bool = True) -> NDArray[Any]:
+    """``model.predict(obs, deterministic)`` for one observation, without its per-call overhead.
+
+    For the deterministic action of a Gaussian actor-critic policy on a Box action space (every
+    PPO checkpoint of this project) it runs the same torch operations as SB3's
+    ``BasePolicy.predict`` -- features, actor network, action net (the distribution's mode is
+    its mean), the clip to the action space -- and skips the rest (training-mode switch,
+    observation checks, the distribution object): the same action bit for bit, about 4x less
+    time (``tests/test_ppo.py``). Anything else goes through ``model.predict``.
+    """
+    # torch and SB3 load only where a model is used
+    import torch
+    from gymnasium import spaces
+    from stable_baselines3.common.distributions import DiagGaussianDistribution
+    from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
+
+    policy = model.policy
+    fast = (
+        deterministic
+        and isinstance(policy, ActorCriticPolicy)
+        and isinstance(policy.action_dist, DiagGaussianDistribution)
+        and not policy.squash_output
+        and isinstance(model.action_space, spaces.Box)
+        and isinstance(obs, np.ndarray)
+        and obs.shape == policy.observation_space.shape
+    )
+    if not fast:
+        action, _ = model.predict(obs, deterministic=deterministic)
+        return np.asarray(action)
+    with torch.no_grad():  # BasePolicy.predict -> ActorCriticPolicy.get_distribution -> mode()
+        t = torch.as_tensor(obs, device=policy.device).reshape((1, *obs.shape))
+        features = BasePolicy.extract_features(policy, t, policy.pi_features_extractor)
+        mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
+    actions = mean.cpu().numpy().reshape((-1, *model.action_space.shape))
+    actions = np.clip(actions, model.action_space.low, model.action_space.high)
+    return actions.squeeze(axis=0)
+
+
 class PPOPolicy:
     """A trained PPO actor for one robot (implements :class:`acodwa_env.policy.Policy`).
 
@@ -219,9 +257,7 @@ class PPOPolicy:
 
     def act(self, observation: Mapping[str, NDArray[np.float32]]) -> NDArray[np.float32]:
         """The action in [-1, 1]² for one agent's dict (or flat) observation."""
-        action, _ = self.model.predict(
-            self._observation(observation), deterministic=self.deterministic
-        )
+        action = predict(self.model, self._observation(observation), self.deterministic)
         return np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)
 
 
@@ -268,7 +304,7 @@ class PPODWAPolicy(PPOPolicy):
         if not isinstance(observation, Mapping):
             raise TypeError("PPODWAPolicy needs the dict observation (the DWA reads the lidar)")
         feats = self.nav.features(self._observation(observation), observation)
-        logits, _ = self.model.predict(feats, deterministic=self.deterministic)
+        logits = predict(self.model, feats, self.deterministic)
         return self.nav.act(observation, logits)
 
     def stats(self) -> dict[str, Any]:
@@ -357,7 +393,7 @@ class ACOPPOPolicy(PPOPolicy):
         self.follower.update(observation)
         extra = self.follower.features(np.asarray(observation["pose"], dtype=np.float64))
         obs = np.concatenate([self._observation(observation), extra]).astype(np.float32)
-        action, _ = self.model.predict(obs, deterministic=self.deterministic)
+        action = predict(self.model, obs, self.deterministic)
         return np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)
 
     def stats(self) -> dict[str, Any]:

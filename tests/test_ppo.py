@@ -374,3 +374,21 @@ def test_training_evaluation_measures_arrivals_with_the_metric_functions():
     assert out["success_rate"] == 1.0
     assert 4.5 < out["path_length"] < 6.5  # 5 m apart, goal tolerance 0.3 m
     assert out["turns"] >= 0
+
+
+@pytest.mark.parametrize("name", ["ppo_small.zip", "ppo_dwa.zip", "aco_ppo.zip"])
+def test_fast_predict_equals_sb3_predict_bit_for_bit(name):
+    """agents.ppo.predict skips SB3's per-call overhead, not its arithmetic."""
+    from agents.ppo import load_model, predict
+
+    kind = {"ppo_small.zip": "ppo", "ppo_dwa.zip": "ppo_dwa", "aco_ppo.zip": "aco_ppo"}[name]
+    model = load_model(Path("agents/checkpoints") / name, kind=kind)
+    rng = np.random.default_rng(0)
+    shape = model.observation_space.shape
+    for scale in (0.1, 1.0, 10.0):  # large inputs: actions clipped to the space
+        for _ in range(20):
+            obs = (scale * rng.normal(size=shape)).astype(np.float32)
+            ref, _ = model.predict(obs, deterministic=True)
+            assert np.array_equal(predict(model, obs), ref)
+    batch = rng.normal(size=(3, *shape)).astype(np.float32)  # not one observation: SB3's path
+    assert np.array_equal(predict(model, batch), model.predict(batch, deterministic=True)[0])
