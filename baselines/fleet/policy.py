@@ -29,7 +29,7 @@ from acodwa_env.grid import Cell, OccupancyGrid
 from acodwa_env.kinematics import DriveLimits, encode_action
 from acodwa_env.policy import EpisodeContext
 from baselines.fleet.planning_grid import nearest_free, planning_grid
-from baselines.fleet.prioritized import FleetTask, PrioritizedPlanner, Priority
+from baselines.fleet.prioritized import BLOCKED, FleetTask, PrioritizedPlanner, Priority
 from baselines.fleet.route import route_shape
 from baselines.local_controllers.critics import rectangle_point_distance
 
@@ -53,13 +53,14 @@ class FleetServer:
         self.version = 0
         self._step = -1
         self._planned_at = -(10**9)
-        self._basis: tuple[dict[int, Cell], set[Cell]] = ({}, set())
+        self._basis: tuple[dict[int, Cell], set[Cell], dict[str, int]] = ({}, set(), {})
 
     def update(self, channel: FleetChannel, step: int) -> None:
         """Replans, at most once per control step, if the published tasks call for it.
 
         A replan is due when a goal changes, a robot joins or leaves, the cells that robots
-        report blocked by a worker change, or ``replan_every`` steps have passed. A robot that
+        report blocked by a worker change, a robot backed off from a worker (it counts its
+        back-offs), or ``replan_every`` steps have passed. A robot that
         stopped publishing (finished, parked where it stands) blocks the cells it last covered.
         """
         if step == self._step:
@@ -91,30 +92,39 @@ class FleetServer:
             if m.get("step", -1) < step - 1
             for c in m["cells"]
         }
+        backoffs = {r: int(m.get("backoffs", 0)) for r, m in board.items()}
         due = step - self._planned_at >= self.replan_every
-        if (goals, blocked) != self._basis or due:
+        if (goals, blocked, backoffs) != self._basis or due:
             self.plans = self.planner.plan(_unique_cells(tasks), t0=0, blocked=sorted(blocked))
-            self._basis = (goals, blocked)
+            self._basis = (goals, blocked, backoffs)
             self._planned_at = step
             self.version += 1
 
     def may_enter(self, robot: int, index: int, board: Mapping[str, Mapping[str, Any]]) -> bool:
         """Whether ``robot`` may go to cell ``index`` of its plan now (the dependency rule)."""
+        return self.holder(robot, index, board) is None
+
+    def holder(self, robot: int, index: int, board: Mapping[str, Mapping[str, Any]]) -> int | None:
+        """The robot that keeps ``robot`` out of cell ``index`` of its plan now, if any.
+
+        A robot keeps it out while it covers or claims the cell, or while its plan visits the
+        cell earlier and that visit is not over.
+        """
         cell = self.plans[robot][index]
         for m in board.values():
             other = int(m["robot"])
             if other == robot:
                 continue
             if any(tuple(c) == cell for c in m["cells"]):
-                return False  # covered or claimed now, whatever plan it follows
+                return other  # covered or claimed now, whatever plan it follows
             plan = self.plans.get(other)
             if plan is None or m.get("version") != self.version:
                 continue
             done = int(m["progress"])
             # every earlier visit of the other robot to this cell must be over
             if any(plan[s] == cell for s in range(done, min(index, len(plan)))):
-                return False
-        return True
+                return other
+        return None
 
 
 def _unique_cells(tasks: Mapping[int, FleetTask]) -> dict[int, FleetTask]:
@@ -212,6 +222,9 @@ class FleetPolicy:
         self.task_start = 0
         self.version = -1
         self.waiting_steps = 0
+        #: who refused the robot's next claim this step: a robot id, BLOCKED (a cell it reported
+        #: blocked by a worker) or None
+        self.waiting_on: int | None = None
         self.longest_wait = 0
         self._wait_run = 0
         self.phase = "no_plan"
@@ -231,6 +244,10 @@ class FleetPolicy:
         self._spin = 0.0
         self._worker_run = 0
         self.blocked: list[Cell] = []
+        self._blocked_at = -(10**9)
+        self._replan_after = -1  # after a back-off: no plan of this version or older is taken
+        #: standoffs with a worker in which the robot backed off (turned and drove away)
+        self.backoffs = 0
 
     @property
     def progress(self) -> int:
@@ -239,6 +256,7 @@ class FleetPolicy:
 
     def act(self, observation: Mapping[str, NDArray[np.float32]]) -> NDArray[np.float32]:
         """Publishes, lets the server replan, claims what it may, and drives the claimed cells."""
+        self.waiting_on = None
         pose = np.asarray(observation["pose"], dtype=np.float64)
         c, s = math.cos(pose[2]), math.sin(pose[2])
         g = np.asarray(observation["goal"], dtype=np.float64)
@@ -255,7 +273,8 @@ class FleetPolicy:
         self.server.update(self.channel, self.step)
         self.step += 1
         plan = self.server.plans.get(self.robot)
-        if self.server.version != self.version and plan:
+        fresh = self.server.version != self.version and self.server.version > self._replan_after
+        if fresh and plan:
             self._adopt(plan)
         if not plan or self.version != self.server.version:
             return self._finish("no_plan", self._command(0.0, 0.0))
@@ -301,9 +320,12 @@ class FleetPolicy:
             nxt = self._next_after(plan, self.route[-1][1])
             if nxt is None:
                 return False
-            if plan[nxt] in self.blocked or not self.server.may_enter(
-                self.robot, nxt, self.channel.read()
-            ):
+            if plan[nxt] in self.blocked:
+                self.waiting_on = BLOCKED
+                return True
+            holder = self.server.holder(self.robot, nxt, self.channel.read())
+            if holder is not None:
+                self.waiting_on = holder
                 return True
             self.route.append((plan[nxt], nxt))
         return False
@@ -320,6 +342,7 @@ class FleetPolicy:
         cells = [cell for cell, _ in self.route]
         if self._behind is not None and self._behind not in cells:
             cells = [self._behind, *cells]
+        cells = [c for j, c in enumerate(cells) if j == 0 or c != cells[j - 1]]
         centres = np.array([self.grid.cell_to_world(cell) for cell in cells])
         shape = route_shape(
             centres, radius=0.5 * self.grid.resolution, v_max=self.v_max, v_arc=self.v_arc
@@ -359,17 +382,56 @@ class FleetPolicy:
         lidar = np.asarray(observation["lidar"], dtype=np.float64)
         seen = self._moving_obstacle_ahead(pose, lidar, max(speed, 0.0), alpha)
         self._worker_run = self._worker_run + 1 if seen is not None else 0
-        self.blocked = []
+        if self.step - self._blocked_at > self.worker_patience:
+            self.blocked = []
         if seen is not None:
             v = 0.0  # something (a worker) stands in the lane just ahead
             self.phase = "worker_stop"
             if self._worker_run >= self.worker_patience and speed < 0.05:
-                # a standoff (a worker waits for a robot in its way): report the cell, so that
-                # the server plans around it, and give up the claims ahead
-                del self.route[1:]
-                here = self.route[0][0]
-                self.blocked = [k for k in seen if k != here] or self._next_cells(plan, 1)
+                self._standoff(pose, seen, plan)
         return self._command(v, float(np.clip(w, -self.limits.w_max, self.limits.w_max)))
+
+    def _standoff(self, pose: NDArray[np.float64], seen: list[Cell], plan: list[Cell]) -> None:
+        """A worker and the robot wait for each other: report the worker, give up, back off.
+
+        The robot reports the worker's cells blocked, so that the server plans around them, and
+        gives up its claims ahead. A worker waits while a robot stands ahead of it, so where the
+        worker stands in the robot's own cell (the robot cannot reach the cell's centre to turn
+        off) the robot also backs off: it takes the neighbour cell on its side of the centre
+        (the cell it came from) as its cell, to turn in place where it stands and drive away on
+        the next plan, if that cell is free of other robots and the turn sweeps no shelf and no
+        robot. The report is kept for
+        ``worker_patience`` steps after the last standoff step, so that the next plan does not
+        lead straight back into the worker.
+        """
+        del self.route[1:]
+        here = self.route[0][0]
+        self.blocked = [k for k in seen if k != here] or self._next_cells(plan, 1)
+        self._blocked_at = self.step
+        # the neighbour cell on the side of the cell's centre where the robot stands
+        off = np.asarray(pose[:2]) - np.array(self.grid.cell_to_world(here))
+        axis = int(np.argmax(np.abs(off)))
+        if here not in seen or abs(off[axis]) < 0.15 * self.grid.resolution:
+            return
+        step = int(np.sign(off[axis]))
+        behind = (here[0] + step, here[1]) if axis == 0 else (here[0], here[1] + step)
+        if behind in seen or not self.grid.is_free(behind):
+            return
+        others = (
+            tuple(c)
+            for m in self.channel.read().values()
+            if int(m["robot"]) != self.robot
+            for c in m["cells"]
+        )
+        if behind in set(others) or not self._sweep_is_clear(pose):
+            return
+        self.blocked = [*self.blocked, here] if here not in self.blocked else self.blocked
+        self.route = [(behind, 0)]
+        self._behind = None
+        self.backoffs += 1  # published: the server replans from the new cell
+        self._worker_run = 0
+        self._replan_after = self.server.version  # the plans up to it start from the old cell
+        self._publish()
 
     def _final_leg(self, pose: NDArray[np.float64]) -> NDArray[np.float32]:
         """From the goal cell's centre to the goal itself, slowly.
@@ -435,6 +497,7 @@ class FleetPolicy:
             "dependency_wait_steps": self.waiting_steps,
             "longest_dependency_wait_steps": self.longest_wait,
             "fleet_replans": self.server.version,
+            "worker_backoffs": self.backoffs,
             "phase_steps": dict(self.phase_steps),
         }
 
@@ -470,6 +533,7 @@ class FleetPolicy:
             task_start=self.task_start,
             progress=self.progress,
             version=self.version,
+            backoffs=self.backoffs,
             step=self.step,
             pose=tuple(float(v) for v in self._pose),
         )
@@ -537,6 +601,29 @@ class FleetPolicy:
                 planned = [self.grid.world_to_cell(*xy) for xy in cells]
                 return [k for k in dict.fromkeys(planned) if self.grid.is_free(k)]
         return None
+
+    def _sweep_is_clear(self, pose: NDArray[np.float64]) -> bool:
+        """Whether a turn in place where the robot stands sweeps no shelf and no other robot.
+
+        The turning circle (the footprint's half diagonal, plus 2 cm) must keep clear of every
+        blocked cell of the floor plan and of the other robots' published footprints.
+        """
+        reach = math.hypot(self._half_length, self._half_width) + 0.02
+        res = self.floor.resolution
+        ox, oy = self.floor.origin
+        x, y = float(pose[0]), float(pose[1])
+        lo = self.floor.world_to_cell(x - reach, y - reach)
+        hi = self.floor.world_to_cell(x + reach, y + reach)
+        for iy in range(lo[1], hi[1] + 1):
+            for ix in range(lo[0], hi[0] + 1):
+                if self.floor.is_free((ix, iy)):
+                    continue
+                # the distance from the centre to the cell's square (off the grid is blocked)
+                dx = max(ox + ix * res - x, 0.0, x - ox - (ix + 1) * res)
+                dy = max(oy + iy * res - y, 0.0, y - oy - (iy + 1) * res)
+                if math.hypot(dx, dy) < reach:
+                    return False
+        return self._free_to_turn(pose)
 
     def _free_to_turn(self, pose: NDArray[np.float64]) -> bool:
         """Whether no other robot's published footprint reaches into a turn in place's circle.

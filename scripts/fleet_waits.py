@@ -1,0 +1,134 @@
+r"""Dependency-wait forensics of the coordinated fleet: every long wait, on whom, and why.
+
+Runs ``fleet_prioritized`` on scenarios of a fleet experiment file (``configs/experiments/
+fleet.yaml``) with a per-step trace of every robot: its phase (``FleetPolicy.phase``) and whom
+its refused claim waits on (``FleetPolicy.waiting_on``: a robot, or ``blocked`` for a cell it
+reported blocked by a worker). For every wait longer than ``--min-wait`` seconds it prints the
+chain of robots waited on at the wait's last step, and for each link the phases it spent the
+wait in, so that the head of the chain (the robot that does not move) and its reason show.
+
+Usage (tuning seeds only, docs/evaluation.md)::
+
+    .venv/bin/python scripts/fleet_waits.py configs/experiments/fleet.yaml \
+        --scenarios handling8,handling16 --seeds 0-9 --min-wait 20
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+import acodwa_env  # noqa: E402
+from acodwa_env.policy import agent_seed  # noqa: E402
+from baselines.evaluation.experiment import load_experiment, scenario_configs  # noqa: E402
+from baselines.fleet.prioritized import BLOCKED  # noqa: E402
+from baselines.registry import make_policy  # noqa: E402
+
+
+def parse_range(text: str) -> list[int]:
+    """``"0-9"`` or ``"3,5,7"`` -> the seeds."""
+    if "-" in text:
+        lo, hi = (int(v) for v in text.split("-"))
+        return list(range(lo, hi + 1))
+    return [int(v) for v in text.split(",")]
+
+
+def trace_episode(config: Any, seed: int) -> tuple[dict[str, list[tuple[str, Any]]], dict]:
+    """Runs one episode; per robot id, per step: (phase, waiting_on). Also the summary."""
+    env = acodwa_env.parallel_env(config)
+    obs, _ = env.reset(seed=seed)
+    agents = list(env.agents)
+    pols = {a: make_policy("fleet_prioritized") for a in agents}
+    for i, a in enumerate(agents):
+        pols[a].reset(env.unwrapped.episode_context(a), seed=agent_seed(seed, i))
+    trace: dict[int, list[tuple[str, Any]]] = {pols[a].robot: [] for a in agents}
+    robot_events = static_events = tasks = 0
+    while env.agents:
+        actions = {a: pols[a].act(obs[a]) for a in env.agents}
+        for a in agents:
+            p = pols[a]
+            on = p.waiting_on if a in env.agents else None
+            trace[p.robot].append((p.phase if a in env.agents else "done", on))
+        obs, _, _, _, infos = env.step(actions)
+        robot_events += sum(int(i["collisions_robot"]) for i in infos.values())
+        static_events += sum(int(i["collisions_static"]) for i in infos.values())
+        tasks = max(tasks, sum(int(i["tasks_completed"]) for i in infos.values()))
+    env.close()
+    longest = max(p.longest_wait for p in pols.values())
+    summary = {"robot_events": robot_events, "static_events": static_events, "tasks": tasks}
+    summary["longest_wait_steps"] = longest
+    return trace, summary
+
+
+def long_waits(trace: dict[int, list[tuple[str, Any]]], min_steps: int) -> list[tuple]:
+    """(robot, first step, last step) of every dependency wait of at least ``min_steps``."""
+    out = []
+    for r, rows in trace.items():
+        start = None
+        for t, (phase, _) in enumerate([*rows, ("end", None)]):
+            waiting = phase == "dependency_wait"
+            if waiting and start is None:
+                start = t
+            elif not waiting and start is not None:
+                if t - start >= min_steps:
+                    out.append((r, start, t - 1))
+                start = None
+    return out
+
+
+def chain(trace: dict[int, list[tuple[str, Any]]], robot: int, t: int) -> list[Any]:
+    """The robots waited on at step ``t``, from ``robot`` to the head (no repeats)."""
+    out: list[Any] = [robot]
+    while True:
+        on = trace[out[-1]][t][1]
+        if on is None or on in out:
+            if on in out:
+                out.append(f"cycle->{on}")
+            return out
+        out.append("blocked" if on == BLOCKED else on)
+        if on == BLOCKED:
+            return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("experiment", type=Path)
+    p.add_argument("--scenarios", default=None, help="comma-separated (default: all)")
+    p.add_argument("--seeds", default="0-9")
+    p.add_argument("--min-wait", type=float, default=20.0, help="seconds")
+    args = p.parse_args(argv)
+    exp, path = load_experiment(args.experiment)
+    configs = scenario_configs(exp, path)
+    names = args.scenarios.split(",") if args.scenarios else list(configs)
+    for name in names:
+        cfg = configs[name]
+        dt = cfg.physics.dt
+        for seed in parse_range(args.seeds):
+            trace, summary = trace_episode(cfg, seed)
+            print(
+                f"{name} seed {seed}: longest wait {summary['longest_wait_steps'] * dt:.1f} s, "
+                f"robot-robot {summary['robot_events']}, static {summary['static_events']}, "
+                f"tasks {summary['tasks']}",
+                flush=True,
+            )
+            for r, t0, t1 in long_waits(trace, round(args.min_wait / dt)):
+                links = chain(trace, r, t1)
+                span = f"t {t0 * dt:.1f}-{t1 * dt:.1f}"
+                print(f"  robot {r} waited {(t1 - t0 + 1) * dt:.1f} s ({span})")
+                mid = (t0 + t1) // 2
+                print(f"    chain at end: {links}; at middle: {chain(trace, r, mid)}")
+                for k in links[1:]:
+                    if isinstance(k, int):
+                        phases = Counter(trace[k][t][0] for t in range(t0, t1 + 1))
+                        print(f"    robot {k}: {dict(phases.most_common(4))}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
