@@ -10,7 +10,7 @@ the low-priority-yields rule of Zhang et al. 2021 that the paper cites).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -144,6 +144,14 @@ class PrioritizedPlanner:
                 )
             ] = r
         assert best is not None
+        # a robot without a plan waits in its cell: the robots planned before it must not plan
+        # through that cell, so it is held there from the start and the fleet planned again
+        held: set[int] = set()
+        for _ in range(self.retries + 1):
+            if set(best[0]) <= held:
+                break
+            held |= set(best[0])
+            best = self._plan_in_order(tasks, flat, order, t0, pairs, blocked, held)
         self.fallbacks = best[0]
         parked = {t.cell: r for r, t in tasks.items() if t.goal == t.cell and not t.committed}
         self.blocked_goals = sorted(
@@ -161,11 +169,15 @@ class PrioritizedPlanner:
         t0: int,
         pairs: Mapping[int, int],
         blocked: Sequence[Cell],
+        held: Collection[int] = (),
     ) -> tuple[list[int], dict[int, list[Cell]]]:
         res = ReservationTable()
         w = self.grid.width
         for ix, iy in blocked:
             res.parked.setdefault(iy * w + ix, (BLOCKED, t0))
+        for r in sorted(held):  # robots that found no plan before: they wait in their cells
+            head = self._committed(tasks[r], flat[r])
+            res.reserve(r, head + [head[-1]] * self.window, t0, park=False)
         for r, c in flat.items():
             # a robot that stands on its goal without claims holds it: it is parked there
             park = tasks[r].goal == tasks[r].cell and not tasks[r].committed

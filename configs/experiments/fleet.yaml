@@ -5,6 +5,9 @@
 # stacks never read EpisodeContext.fleet), so all see the same observations and seeds.
 name: fleet
 scenarios:
+  handling4:
+    env: configs/env/paper_multi.yaml
+    overrides: {n_robots: 4, fleet_channel: true, max_cycles: 600}
   handling8:
     env: configs/env/paper_multi.yaml
     overrides: {n_robots: 8, fleet_channel: true, max_cycles: 600}
