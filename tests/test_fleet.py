@@ -229,3 +229,53 @@ def test_the_lower_priority_robot_yields_where_paths_cross():
     assert pols["robot_1"].yield_steps > 0  # equal task age: the higher id yields
     assert pols["robot_0"].yield_steps == 0
     assert events == 0
+
+
+def test_a_robot_without_a_plan_is_not_planned_through():
+    """Two robots sent to one cell, the younger task in front: it finds no plan and waits.
+
+    The older task is planned first; it must go around the robot that waits, not through it
+    (a plan through a waiting robot is a dependency wait for the rest of the window).
+    """
+    grid = parse_ascii("......\n......").grid
+    tasks = {0: FleetTask((2, 1), (3, 1), task_start=5), 1: FleetTask((1, 1), (3, 1), task_start=0)}
+    planner = PrioritizedPlanner(grid, window=10, priority="task_age")
+    plans = planner.plan(tasks)
+    assert planner.fallbacks == [0] and plans[0] == [(2, 1)] * 11
+    assert plans[1][-1] == (3, 1) and (2, 1) not in plans[1]
+    assert not find_conflicts(plans, 10)
+
+
+def _worker_standoff(steps):
+    """One robot short of its cell's centre, a worker in that cell walking towards it."""
+    import acodwa_env
+    from baselines.registry import make_policy
+
+    env = acodwa_env.parallel_env(
+        "small_open", n_robots=1, fleet_channel=True, max_cycles=steps,
+        obstacles={"n_workers": 1, "worker_speed": 0.8},
+        tasks={"starts": [(2.15, 5.5, 0.0)], "goals": [(8.5, 5.5)]},
+    )  # fmt: skip
+    obs, _ = env.reset(seed=0)
+    worker = env.unwrapped.world.obstacles[0]
+    worker.body.position = (2.85, 5.5)  # in the robot's cell (2, 5), 0.7 m ahead of it
+    worker.waypoints = [(0.5, 5.5)]  # walking towards the robot: it waits while it is ahead
+    pol = make_policy("fleet_prioritized")
+    pol.reset(env.unwrapped.episode_context("robot_0"), seed=0)
+    events, reached = 0, None
+    for step in range(steps):
+        if not env.agents:
+            break
+        obs, _, _, _, infos = env.step({"robot_0": pol.act(obs["robot_0"])})
+        info = infos["robot_0"]
+        events += int(info["collisions_robot"]) + int(info["collisions_static"])
+        if reached is None and info["tasks_completed"] >= 1:
+            reached = step
+    return pol, events, reached
+
+
+def test_a_robot_that_a_worker_holds_in_its_own_cell_backs_off():
+    pol, events, reached = _worker_standoff(400)
+    assert pol.backoffs >= 1  # it gave up its cell, turned where it stood and drove away
+    assert events == 0
+    assert reached is not None and reached < 300  # 30 s: the standoff did not last
