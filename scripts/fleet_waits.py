@@ -39,22 +39,23 @@ def parse_range(text: str) -> list[int]:
     return [int(v) for v in text.split(",")]
 
 
-def trace_episode(config: Any, seed: int) -> tuple[dict[str, list[tuple[str, Any]]], dict]:
-    """Runs one episode; per robot id, per step: (phase, waiting_on). Also the summary."""
+def trace_episode(config: Any, seed: int) -> tuple[dict[int, list[tuple[str, Any, int]]], dict]:
+    """Runs one episode; per robot id, per step: (phase, waiting_on, wait so far). A summary."""
     env = acodwa_env.parallel_env(config)
     obs, _ = env.reset(seed=seed)
     agents = list(env.agents)
     pols = {a: make_policy("fleet_prioritized") for a in agents}
     for i, a in enumerate(agents):
         pols[a].reset(env.unwrapped.episode_context(a), seed=agent_seed(seed, i))
-    trace: dict[int, list[tuple[str, Any]]] = {pols[a].robot: [] for a in agents}
+    trace: dict[int, list[tuple[str, Any, int]]] = {pols[a].robot: [] for a in agents}
     robot_events = static_events = tasks = 0
     while env.agents:
         actions = {a: pols[a].act(obs[a]) for a in env.agents}
         for a in agents:
             p = pols[a]
-            on = p.waiting_on if a in env.agents else None
-            trace[p.robot].append((p.phase if a in env.agents else "done", on))
+            here = a in env.agents
+            on = p.waiting_on if here else None
+            trace[p.robot].append((p.phase if here else "done", on, p._wait_run if here else 0))
         obs, _, _, _, infos = env.step(actions)
         robot_events += sum(int(i["collisions_robot"]) for i in infos.values())
         static_events += sum(int(i["collisions_static"]) for i in infos.values())
@@ -66,23 +67,27 @@ def trace_episode(config: Any, seed: int) -> tuple[dict[str, list[tuple[str, Any
     return trace, summary
 
 
-def long_waits(trace: dict[int, list[tuple[str, Any]]], min_steps: int) -> list[tuple]:
-    """(robot, first step, last step) of every dependency wait of at least ``min_steps``."""
+def long_waits(trace: dict[int, list[tuple[str, Any, int]]], min_steps: int) -> list[tuple]:
+    """(robot, first step, last step, steps) of every dependency wait of ``min_steps`` or more.
+
+    A wait is counted as the policy counts it (``FleetPolicy.longest_wait``): from the stop
+    until the refused cell is granted.
+    """
     out = []
     for r, rows in trace.items():
-        start = None
-        for t, (phase, _) in enumerate([*rows, ("end", None)]):
-            waiting = phase == "dependency_wait"
-            if waiting and start is None:
+        start, longest = None, 0
+        for t, (_, _, run) in enumerate([*rows, ("end", None, 0)]):
+            if run and start is None:
                 start = t
-            elif not waiting and start is not None:
-                if t - start >= min_steps:
-                    out.append((r, start, t - 1))
-                start = None
+            longest = max(longest, run)
+            if not run and start is not None:
+                if longest >= min_steps:
+                    out.append((r, start, t - 1, longest))
+                start, longest = None, 0
     return out
 
 
-def chain(trace: dict[int, list[tuple[str, Any]]], robot: int, t: int) -> list[Any]:
+def chain(trace: dict[int, list[tuple[str, Any, int]]], robot: int, t: int) -> list[Any]:
     """The robots waited on at step ``t``, from ``robot`` to the head (no repeats)."""
     out: list[Any] = [robot]
     while True:
@@ -117,10 +122,10 @@ def main(argv: list[str] | None = None) -> int:
                 f"tasks {summary['tasks']}",
                 flush=True,
             )
-            for r, t0, t1 in long_waits(trace, round(args.min_wait / dt)):
+            for r, t0, t1, steps in long_waits(trace, round(args.min_wait / dt)):
                 links = chain(trace, r, t1)
                 span = f"t {t0 * dt:.1f}-{t1 * dt:.1f}"
-                print(f"  robot {r} waited {(t1 - t0 + 1) * dt:.1f} s ({span})")
+                print(f"  robot {r} waited {steps * dt:.1f} s ({span})")
                 mid = (t0 + t1) // 2
                 print(f"    chain at end: {links}; at middle: {chain(trace, r, mid)}")
                 for k in links[1:]:

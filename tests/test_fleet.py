@@ -279,3 +279,17 @@ def test_a_robot_that_a_worker_holds_in_its_own_cell_backs_off():
     assert pol.backoffs >= 1  # it gave up its cell, turned where it stood and drove away
     assert events == 0
     assert reached is not None and reached < 300  # 30 s: the standoff did not last
+
+
+def test_a_robot_that_has_waited_long_is_planned_first():
+    tasks = {
+        0: FleetTask((1, 1), (2, 2), task_start=0),
+        1: FleetTask((3, 3), (4, 4), task_start=5, waited=150),
+        2: FleetTask((4, 1), (5, 1), task_start=9, waited=120),
+        3: FleetTask((2, 3), (5, 3), task_start=1, waited=99),
+    }
+    planner = PrioritizedPlanner(BAY, priority="task_age", promote_after=100)
+    assert planner.order(tasks) == [1, 2, 0, 3]  # the longest wait first, then by task age
+    assert PrioritizedPlanner(BAY, priority="robot_id", promote_after=100).order(tasks) == [
+        1, 2, 0, 3,
+    ]  # fmt: skip

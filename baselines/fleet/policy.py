@@ -53,14 +53,20 @@ class FleetServer:
         self.version = 0
         self._step = -1
         self._planned_at = -(10**9)
-        self._basis: tuple[dict[int, Cell], set[Cell], dict[str, int]] = ({}, set(), {})
+        self._basis: tuple[dict[int, Cell], set[Cell], dict[str, int], set[int]] = (
+            {},
+            set(),
+            {},
+            set(),
+        )
 
     def update(self, channel: FleetChannel, step: int) -> None:
         """Replans, at most once per control step, if the published tasks call for it.
 
         A replan is due when a goal changes, a robot joins or leaves, the cells that robots
         report blocked by a worker change, a robot backed off from a worker (it counts its
-        back-offs), or ``replan_every`` steps have passed. A robot that
+        back-offs), a robot's wait reaches the planner's ``promote_after`` (it is then planned
+        first), or ``replan_every`` steps have passed. A robot that
         stopped publishing (finished, parked where it stands) blocks the cells it last covered.
         """
         if step == self._step:
@@ -74,6 +80,7 @@ class FleetServer:
                 int(m["task_start"]),
                 tuple(tuple(c) for c in m["cells"] if tuple(c) != tuple(m["cell"])),
                 tuple(tuple(c) for c in m["committed"]),
+                int(m.get("waited", 0)),
             )
             for m in board.values()
             if m.get("step", -1) >= step - 1
@@ -92,11 +99,13 @@ class FleetServer:
             if m.get("step", -1) < step - 1
             for c in m["cells"]
         }
+        # a back-off (a new cell) or a wait that reaches the promotion asks for a new plan
         backoffs = {r: int(m.get("backoffs", 0)) for r, m in board.items()}
+        promoted = {r for r, t in tasks.items() if t.waited >= self.planner.promote_after}
         due = step - self._planned_at >= self.replan_every
-        if (goals, blocked, backoffs) != self._basis or due:
+        if (goals, blocked, backoffs, promoted) != self._basis or due:
             self.plans = self.planner.plan(_unique_cells(tasks), t0=0, blocked=sorted(blocked))
-            self._basis = (goals, blocked, backoffs)
+            self._basis = (goals, blocked, backoffs, promoted)
             self._planned_at = step
             self.version += 1
 
@@ -534,6 +543,7 @@ class FleetPolicy:
             progress=self.progress,
             version=self.version,
             backoffs=self.backoffs,
+            waited=self._wait_run,
             step=self.step,
             pose=tuple(float(v) for v in self._pose),
         )

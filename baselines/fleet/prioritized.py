@@ -45,6 +45,8 @@ class FleetTask:
         committed: the cells the robot has already claimed ahead of ``cell``, in driving order
             (a moving robot cannot stop short of them): its plan starts with them, one per step,
             and they are reserved before anyone plans.
+        waited: control steps the robot has waited so far for a cell of its plan (a robot that
+            has waited ``promote_after`` steps or more is planned first).
     """
 
     cell: Cell
@@ -52,6 +54,7 @@ class FleetTask:
     task_start: int = 0
     also: tuple[Cell, ...] = ()
     committed: tuple[Cell, ...] = ()
+    waited: int = 0
 
 
 class PrioritizedPlanner:
@@ -62,6 +65,9 @@ class PrioritizedPlanner:
         window: steps with conflict checks (>= 1); plans continue beyond it unchecked.
         priority: ``"robot_id"`` (lower id first) or ``"task_age"`` (older task first, ties by id).
         retries: replans in which a robot that found no plan is promoted to the front.
+        promote_after: a robot that has waited this many control steps for a cell of its plan
+            (:attr:`FleetTask.waited`) is planned before the others, the longest wait first,
+            so that a wait cannot last for ever behind robots of higher priority.
 
     Raises:
         ConfigError: for a window < 1 or an unknown priority.
@@ -74,6 +80,7 @@ class PrioritizedPlanner:
         window: int = 20,
         priority: Priority = "task_age",
         retries: int = 3,
+        promote_after: int = 100,
     ) -> None:
         if not (isinstance(window, int) and not isinstance(window, bool) and window >= 1):
             raise ConfigError(f"window must be an integer >= 1 step, got {window!r}")
@@ -83,6 +90,7 @@ class PrioritizedPlanner:
         self.window = window
         self.priority = priority
         self.retries = retries
+        self.promote_after = promote_after
         self.table = neighbour_table_4(grid)
         self._rows: list[list[int]] = self.table.tolist()
         self._dist: dict[int, NDArray[np.int64]] = {}
@@ -94,10 +102,18 @@ class PrioritizedPlanner:
         self.blocked_goals: list[int] = []
 
     def order(self, tasks: Mapping[int, FleetTask]) -> list[int]:
-        """The robots in planning order (highest priority first)."""
+        """The robots in planning order (highest priority first).
+
+        The robots promoted for a long wait come first, the longest wait first; then the
+        others by the configured priority.
+        """
         if self.priority == "robot_id":
-            return sorted(tasks)
-        return sorted(tasks, key=lambda r: (tasks[r].task_start, r))
+            ranked = sorted(tasks)
+        else:
+            ranked = sorted(tasks, key=lambda r: (tasks[r].task_start, r))
+        promoted = [r for r in ranked if tasks[r].waited >= self.promote_after]
+        promoted.sort(key=lambda r: -tasks[r].waited)  # stable: ties keep the priority order
+        return promoted + [r for r in ranked if r not in promoted]
 
     def plan(
         self, tasks: Mapping[int, FleetTask], t0: int = 0, blocked: Sequence[Cell] = ()
