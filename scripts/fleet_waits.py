@@ -48,7 +48,7 @@ def trace_episode(config: Any, seed: int) -> tuple[dict[int, list[tuple[str, Any
     for i, a in enumerate(agents):
         pols[a].reset(env.unwrapped.episode_context(a), seed=agent_seed(seed, i))
     trace: dict[int, list[tuple[str, Any, int]]] = {pols[a].robot: [] for a in agents}
-    robot_events = static_events = tasks = 0
+    robot_events = static_events = worker_events = tasks = 0
     while env.agents:
         actions = {a: pols[a].act(obs[a]) for a in env.agents}
         for a in agents:
@@ -59,10 +59,12 @@ def trace_episode(config: Any, seed: int) -> tuple[dict[int, list[tuple[str, Any
         obs, _, _, _, infos = env.step(actions)
         robot_events += sum(int(i["collisions_robot"]) for i in infos.values())
         static_events += sum(int(i["collisions_static"]) for i in infos.values())
+        worker_events += sum(int(i["collisions_obstacle"]) for i in infos.values())
         tasks = max(tasks, sum(int(i["tasks_completed"]) for i in infos.values()))
     env.close()
     longest = max(p.longest_wait for p in pols.values())
     summary = {"robot_events": robot_events, "static_events": static_events, "tasks": tasks}
+    summary["worker_events"] = worker_events
     summary["longest_wait_steps"] = longest
     return trace, summary
 
@@ -119,6 +121,7 @@ def main(argv: list[str] | None = None) -> int:
             print(
                 f"{name} seed {seed}: longest wait {summary['longest_wait_steps'] * dt:.1f} s, "
                 f"robot-robot {summary['robot_events']}, static {summary['static_events']}, "
+                f"worker {summary['worker_events']}, "
                 f"tasks {summary['tasks']}",
                 flush=True,
             )
