@@ -32,11 +32,12 @@ from baselines.registry import make_policy  # noqa: E402
 
 
 def parse_range(text: str) -> list[int]:
-    """``"0-9"`` or ``"3,5,7"`` -> the seeds."""
-    if "-" in text:
-        lo, hi = (int(v) for v in text.split("-"))
-        return list(range(lo, hi + 1))
-    return [int(v) for v in text.split(",")]
+    """``"0-9"``, ``"3,5,7"`` or ``"0-4,9"`` -> the seeds."""
+    out: list[int] = []
+    for part in text.split(","):
+        lo, _, hi = part.partition("-")
+        out += list(range(int(lo), int(hi or lo) + 1))
+    return out
 
 
 def trace_episode(config: Any, seed: int) -> tuple[dict[int, list[tuple[str, Any, int]]], dict]:
