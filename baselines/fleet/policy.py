@@ -171,7 +171,9 @@ class FleetPolicy:
         stop_distance: free range needed ahead of the footprint's front at standstill, m
             (workers); the braking distance at the current speed is added.
         worker_patience: control steps stopped for a worker before the robot reports the
-            worker's cell blocked to the server (which then plans around it).
+            worker's cell blocked to the server (which then plans around it), and backs off
+            where the worker stands in its own cell; the report stands as long again after
+            the standoff ends.
     """
 
     def __init__(
@@ -495,7 +497,7 @@ class FleetPolicy:
         return command
 
     def stats(self) -> dict[str, Any]:
-        """Dependency waits (total and longest, in steps), fleet replans, steps per phase.
+        """Dependency waits (total, longest; steps), replans, worker back-offs, phase steps.
 
         The phases: ``drive`` (a straight run), ``arc`` (a turn's arc, or braking for one),
         ``turn`` (turning in place), ``turn_guard`` (a turn in place held back by a robot
