@@ -25,6 +25,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import acodwa_env  # noqa: E402
+from acodwa_env.errors import TaskError  # noqa: E402
 from acodwa_env.policy import agent_seed  # noqa: E402
 from baselines.evaluation.experiment import load_experiment, scenario_configs  # noqa: E402
 from baselines.fleet.prioritized import BLOCKED  # noqa: E402
@@ -118,7 +119,11 @@ def main(argv: list[str] | None = None) -> int:
         cfg = configs[name]
         dt = cfg.physics.dt
         for seed in parse_range(args.seeds):
-            trace, summary = trace_episode(cfg, seed)
+            try:
+                trace, summary = trace_episode(cfg, seed)
+            except TaskError as exc:  # the env could not place the episode's tasks
+                print(f"{name} seed {seed}: did not start: {exc}", flush=True)
+                continue
             print(
                 f"{name} seed {seed}: longest wait {summary['longest_wait_steps'] * dt:.1f} s, "
                 f"robot-robot {summary['robot_events']}, static {summary['static_events']}, "
