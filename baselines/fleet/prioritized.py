@@ -10,7 +10,7 @@ the low-priority-yields rule of Zhang et al. 2021 that the paper cites).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -45,6 +45,8 @@ class FleetTask:
         committed: the cells the robot has already claimed ahead of ``cell``, in driving order
             (a moving robot cannot stop short of them): its plan starts with them, one per step,
             and they are reserved before anyone plans.
+        waited: control steps the robot has waited so far for a cell of its plan (a robot that
+            has waited ``promote_after`` steps or more is planned first).
     """
 
     cell: Cell
@@ -52,6 +54,7 @@ class FleetTask:
     task_start: int = 0
     also: tuple[Cell, ...] = ()
     committed: tuple[Cell, ...] = ()
+    waited: int = 0
 
 
 class PrioritizedPlanner:
@@ -62,6 +65,9 @@ class PrioritizedPlanner:
         window: steps with conflict checks (>= 1); plans continue beyond it unchecked.
         priority: ``"robot_id"`` (lower id first) or ``"task_age"`` (older task first, ties by id).
         retries: replans in which a robot that found no plan is promoted to the front.
+        promote_after: a robot that has waited this many control steps for a cell of its plan
+            (:attr:`FleetTask.waited`) is planned before the others, the longest wait first,
+            so that a wait cannot last for ever behind robots of higher priority.
 
     Raises:
         ConfigError: for a window < 1 or an unknown priority.
@@ -74,6 +80,7 @@ class PrioritizedPlanner:
         window: int = 20,
         priority: Priority = "task_age",
         retries: int = 3,
+        promote_after: int = 100,
     ) -> None:
         if not (isinstance(window, int) and not isinstance(window, bool) and window >= 1):
             raise ConfigError(f"window must be an integer >= 1 step, got {window!r}")
@@ -83,6 +90,7 @@ class PrioritizedPlanner:
         self.window = window
         self.priority = priority
         self.retries = retries
+        self.promote_after = promote_after
         self.table = neighbour_table_4(grid)
         self._rows: list[list[int]] = self.table.tolist()
         self._dist: dict[int, NDArray[np.int64]] = {}
@@ -94,10 +102,18 @@ class PrioritizedPlanner:
         self.blocked_goals: list[int] = []
 
     def order(self, tasks: Mapping[int, FleetTask]) -> list[int]:
-        """The robots in planning order (highest priority first)."""
+        """The robots in planning order (highest priority first).
+
+        The robots promoted for a long wait come first, the longest wait first; then the
+        others by the configured priority.
+        """
         if self.priority == "robot_id":
-            return sorted(tasks)
-        return sorted(tasks, key=lambda r: (tasks[r].task_start, r))
+            ranked = sorted(tasks)
+        else:
+            ranked = sorted(tasks, key=lambda r: (tasks[r].task_start, r))
+        promoted = [r for r in ranked if tasks[r].waited >= self.promote_after]
+        promoted.sort(key=lambda r: -tasks[r].waited)  # stable: ties keep the priority order
+        return promoted + [r for r in ranked if r not in promoted]
 
     def plan(
         self, tasks: Mapping[int, FleetTask], t0: int = 0, blocked: Sequence[Cell] = ()
@@ -144,6 +160,14 @@ class PrioritizedPlanner:
                 )
             ] = r
         assert best is not None
+        # a robot without a plan waits in its cell: the robots planned before it must not plan
+        # through that cell, so it is held there from the start and the fleet planned again
+        held: set[int] = set()
+        for _ in range(self.retries + 1):
+            if set(best[0]) <= held:
+                break
+            held |= set(best[0])
+            best = self._plan_in_order(tasks, flat, order, t0, pairs, blocked, held)
         self.fallbacks = best[0]
         parked = {t.cell: r for r, t in tasks.items() if t.goal == t.cell and not t.committed}
         self.blocked_goals = sorted(
@@ -161,11 +185,15 @@ class PrioritizedPlanner:
         t0: int,
         pairs: Mapping[int, int],
         blocked: Sequence[Cell],
+        held: Collection[int] = (),
     ) -> tuple[list[int], dict[int, list[Cell]]]:
         res = ReservationTable()
         w = self.grid.width
         for ix, iy in blocked:
             res.parked.setdefault(iy * w + ix, (BLOCKED, t0))
+        for r in sorted(held):  # robots that found no plan before: they wait in their cells
+            head = self._committed(tasks[r], flat[r])
+            res.reserve(r, head + [head[-1]] * self.window, t0, park=False)
         for r, c in flat.items():
             # a robot that stands on its goal without claims holds it: it is parked there
             park = tasks[r].goal == tasks[r].cell and not tasks[r].committed
