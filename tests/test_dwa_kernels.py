@@ -178,18 +178,20 @@ def test_skipped_probes_never_change_a_clearance_even_at_the_field_border():
             x0, y0, rng.uniform(-3, 3), v, w, t, offsets, fp.radius, probes, fp.half_length,
             fp.half_width, vals, 0.0, 0.0, 0.05, pts, pvel, 0.1, 0.05,
         )  # fmt: skip
-        ref = kernels.rollout_clearance(*common)
+        ref = kernels.rollout_clearance(*common, fp.inflation)
         out = kernels.candidate_kernel(
             *common, slope, reach, fp.inflation, 1.0, 1.0, 0.5, 1.5, math.nan, 0.1, 2.5, 3.0, True
         )
-        # every probe read, then the rollout ended at its first contact (inf after it)
+        for a, b in zip(out[:5], (*ref[:4], ref[5]), strict=True):
+            assert np.array_equal(a, b)
+        assert np.array_equal(out[9], ref[4].min(axis=1))  # the dynamic clearance
+        # the rollouts end at their first hit: inf after it, the dynamic clearance goes on
         hit = ref[3] <= kernels._hit_threshold(ref[5], fp.inflation)
         first = np.where(hit.any(axis=1), hit.argmax(axis=1), t.size)
         after = np.arange(t.size)[None, :] > first[:, None]
-        clear, dyn = np.where(after, np.inf, ref[3]), np.where(after, np.inf, ref[4])
-        for a, b in zip(out[:5], (*ref[:3], clear, ref[5]), strict=True):
-            assert np.array_equal(a, b)
-        assert np.array_equal(out[9], dyn.min(axis=1))  # the dynamic clearance
+        assert np.isinf(ref[3][after]).all() and np.isfinite(ref[3][~after]).all()
+        if len(pts):
+            assert np.isfinite(ref[4][after]).all()
         skipped += int(slope < 2.0)
         ended += int(after.any())
     assert skipped > 20 and ended > 20

@@ -162,10 +162,9 @@ class Rollouts:
         d_free: (n,) arc length travelled up to the last sample before the contact, metres
             (inf if none) (eq 15).
         t_hit_dynamic: (n,) first time the clearance to the predicted *dynamic* points alone is
-            a hit up to ``t_hit`` (inf if never; same "deeper than now" rule as ``t_hit``), or
-            None.
-        min_dynamic_clearance: (n,) minimum clearance to the predicted dynamic points up to
-            ``t_hit`` (capped: exact below ~0.5 m), or None.
+            a hit (inf if never; same "deeper than now" rule as ``t_hit``), or None.
+        min_dynamic_clearance: (n,) minimum clearance to the predicted dynamic points (capped:
+            exact below ~0.5 m), or None.
         start_clearance: the footprint clearance at the start pose, m, or None.
     """
 

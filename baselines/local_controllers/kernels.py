@@ -170,21 +170,24 @@ def _arc(x0, y0, th0, s0, c0, vi, wi, tk):
 @njit(cache=True)
 def rollout_clearance(
     x0, y0, th0, v, w, t, offsets, radius, probes, hl, hw, values, ox, oy, res, pts, pvel, infl,
-    rate,
+    rate, margin,
 ):  # fmt: skip
-    """Exact constant-(v, ω) arcs and the footprint clearance at every sample.
+    """Exact constant-(v, ω) arcs and the footprint clearance at every sample up to the first hit.
 
     Arguments: start pose ``x0, y0, th0``; (n,) candidate velocities ``v, w``; (T,) sample
     times ``t``; the footprint (``offsets`` of the circles on the axis, their ``radius``,
     (k, 2) edge ``probes``, inflated half length ``hl`` and width ``hw``); the static distance
     field (``values`` [iy, ix], origin ``ox, oy``, resolution ``res``); (p, 2) dynamic points
     ``pts`` and their velocities ``pvel``; the dynamic margin ``infl`` at t = 0 and its growth
-    ``rate`` per second.
+    ``rate`` per second; the footprint inflation ``margin`` (the hit rule of
+    ``RolloutEvaluator._first_hit``).
 
     Returns:
         x, y, theta, clearance, dynamic clearance (each (n, T)), the clearance and the dynamic
-        clearance at the start pose. The dynamic clearance (to the predicted points alone) is
-        exact below ``DYN_EXACT`` and may be any larger value (or inf) above it.
+        clearance at the start pose. A rollout ends at its first hit: the clearance is inf
+        after it, and the dynamic clearance (to the predicted points alone, whose own first
+        contact may come later) goes on. It is exact below ``DYN_EXACT`` and may be any larger
+        value (or inf) above it.
     """
     n, nt = v.size, t.size
     xs = np.empty((n, nt))
@@ -193,20 +196,29 @@ def rollout_clearance(
     cl = np.empty((n, nt))
     cld = np.empty((n, nt))
     s0, c0 = math.sin(th0), math.cos(th0)
-    for i in range(n):
-        vi, wi = v[i], w[i]
-        for k in range(nt):
-            tk = t[k]
-            x, y, th, c, s = _arc(x0, y0, th0, s0, c0, vi, wi, tk)
-            xs[i, k], ys[i, k], ths[i, k] = x, y, th
-            cl[i, k], cld[i, k] = _pose_clearance(
-                x, y, c, s, tk, offsets, radius, probes, hl, hw, values, ox, oy, res, pts, pvel,
-                infl, rate,
-            )  # fmt: skip
     start, start_d = _pose_clearance(
         x0, y0, c0, s0, 0.0, offsets, radius, probes, hl, hw, values, ox, oy, res, pts, pvel, infl,
         rate,
     )  # fmt: skip
+    thr = _hit_threshold(start, margin)
+    for i in range(n):
+        vi, wi = v[i], w[i]
+        ended = False
+        for k in range(nt):
+            tk = t[k]
+            x, y, th, c, s = _arc(x0, y0, th0, s0, c0, vi, wi, tk)
+            xs[i, k], ys[i, k], ths[i, k] = x, y, th
+            if ended:
+                cl[i, k] = math.inf
+                cld[i, k] = _dynamic_clearance(
+                    x, y, c, s, tk, hl, hw, pts, pvel, infl, rate, math.inf
+                )[1]
+                continue
+            cl[i, k], cld[i, k] = _pose_clearance(
+                x, y, c, s, tk, offsets, radius, probes, hl, hw, values, ox, oy, res, pts, pvel,
+                infl, rate,
+            )  # fmt: skip
+            ended = cl[i, k] <= thr
     return xs, ys, ths, cl, cld, start, start_d
 
 
@@ -277,8 +289,11 @@ def candidate_kernel(
             tk = t[k]
             x, y, th, c, s = _arc(x0, y0, th0, s0, c0_, vi, wi, tk)
             xs[i, k], ys[i, k], ths[i, k] = x, y, th
-            if ended:
-                cl[i, k], cld[i, k] = math.inf, math.inf
+            if ended:  # the dynamic points only (their first contact may come later)
+                cl[i, k] = math.inf
+                cld[i, k] = _dynamic_clearance(
+                    x, y, c, s, tk, hl, hw, pts, pvel, infl, rate, math.inf
+                )[1]
                 continue
             m = _static_clearance_edges(
                 x, y, c, s, offsets, radius, probes, values, ox, oy, res, slope, reach_in
@@ -555,7 +570,7 @@ def warm_up() -> None:
     z2 = np.zeros((1, 2))
     vals = np.ones((4, 4), dtype=np.float32)
     rollout_clearance(0.0, 0.0, 0.0, f, f, f + 0.1, f, 0.3, z2, 0.4, 0.3, vals, 0.0, 0.0, 0.05,
-                      z2, z2, 0.0, 0.0)  # fmt: skip
+                      z2, z2, 0.0, 0.0, 0.05)  # fmt: skip
     crossings_kernel(0.0, 0.0, np.zeros((1, 1)), np.zeros((1, 1)), z2, z2 + 1.0)
     candidate_kernel(0.0, 0.0, 0.0, f, f, f + 0.1, f, 0.3, z2, 0.4, 0.3, vals, 0.0, 0.0, 0.05,
                      z2, z2, 0.0, 0.0, 1.0, 0.5, 0.05, 1.0, 0.0, 1.0, 1.5, math.nan, 0.1, 1.0,

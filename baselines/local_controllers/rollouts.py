@@ -137,10 +137,11 @@ class RolloutEvaluator:
 
         A candidate "hits" where its clearance is <= 0; when the robot is already in contact
         (pushed, or a worker walked into it) only going deeper than now counts, so that motions
-        that free the robot stay admissible. A rollout ends at its first hit: the clearances
-        after it (static and dynamic) are inf, and the minima, the dynamic first contact and
-        the dynamic minimum cover the rollout up to that sample (where the robot would be
-        against the obstacle; eq 15 keeps only candidates that stop before it).
+        that free the robot stay admissible. A rollout ends at its first hit (where the robot
+        would be against the obstacle; eq 15 keeps only candidates that stop before it): the
+        clearance after it is inf, and its minimum covers the rollout up to that sample. The
+        clearance to the dynamic points alone is still followed over the whole horizon (its
+        own first contact ``t_hit_dynamic``, for the ``dynamic_ttc`` rule, may come later).
         """
         x0, y0, th0 = float(pose[0]), float(pose[1]), float(pose[2])
         pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
@@ -157,7 +158,7 @@ class RolloutEvaluator:
                 self._probes, fp.half_length, fp.half_width, self._values,
                 float(self.field.origin[0]), float(self.field.origin[1]),
                 float(self.field.resolution), pts, vel, float(self.dynamic_inflation),
-                float(self.inflation_rate),
+                float(self.inflation_rate), fp.inflation,
             )  # fmt: skip
         else:
             x, y, th = rollout((x0, y0, th0), v, w, self.t)
@@ -179,9 +180,7 @@ class RolloutEvaluator:
                 )[0]
             )  # fmt: skip
         t_hit = self._first_hit(clear, c0, fp.inflation)
-        after = self.t[None, :] > t_hit[:, None]  # the rollout ends at its first contact
-        clear[after] = np.inf
-        cdyn[after] = np.inf
+        clear[self.t[None, :] > t_hit[:, None]] = np.inf  # the rollout ends at its first hit
         t_free = last_free_time(t_hit, self.t)
         d_free = np.where(np.isfinite(t_hit), np.abs(v) * np.where(np.isfinite(t_hit), t_free, 0.0),
                           np.inf)  # fmt: skip
