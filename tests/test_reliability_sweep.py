@@ -353,3 +353,33 @@ def test_regression_min_clearance_reports_shelf_overlap() -> None:
     poses, _ = world.state()
     clearance = world.clearance(poses, world.bodies(poses), np.ones(1, bool))
     assert clearance[0] == pytest.approx(-0.30, abs=0.03)
+
+
+def test_random_starts_that_overlap_are_drawn_again() -> None:
+    """16 robots on 0.5 m generated floor plans: random starts in neighbouring cells overlap.
+
+    Was: the episode was refused with a TaskError (tuning layout 1, seeds 0, 6-9). Now the starts
+    are drawn again; every robot starts clear, and given starts that overlap are still refused.
+    """
+    import acodwa_env
+    from acodwa_env.errors import TaskError
+
+    env = acodwa_env.parallel_env(
+        layout="generated:1", n_robots=16, max_cycles=5, obstacles={"n_workers": 4}
+    )
+    for seed in (0, 6, 7, 8, 9):
+        env.reset(seed=seed)
+        world = env.unwrapped.world
+        poses, _ = world.state()
+        clearance = world.clearance(poses, world.bodies(poses), np.ones(16, bool))
+        assert clearance.min() >= -0.01
+    env.reset(seed=6)
+    first = env.unwrapped.episode_context("robot_0").start
+    env.reset(seed=7)
+    env.reset(seed=6)
+    assert env.unwrapped.episode_context("robot_0").start == first  # the same draws
+    tasks = {"starts": [(1.95, 4.5, 0.0)], "goals": [(1.5, 10.5)]}
+    with pytest.raises(TaskError, match="overlaps"):
+        acodwa_env.parallel_env(layout="small_warehouse_12x12", n_robots=1, tasks=tasks).reset(
+            seed=0
+        )

@@ -26,6 +26,9 @@ from acodwa_env.policy import EpisodeContext
 from acodwa_env.sim.layout import WALL_THICKNESS
 from acodwa_env.sim.world import World
 
+#: random start draws before an episode whose starts keep overlapping is refused
+START_DRAWS = 50
+
 
 def goal_progress(
     goal_distance: GoalDistance,
@@ -268,22 +271,32 @@ class WarehouseEnv(ParallelEnv):
         self._noise_rng = np.random.default_rng(noise_ss)
         cfg = self.config
         sampler = TaskSampler(self.layout, cfg, self._task_rng, self._reach_cache)
-        starts, goals, start_cells = sampler.starts_and_goals()
-        ob = cfg.obstacles
-        cells = sampler.obstacle_cells(ob.n_workers + ob.n_carts, start_cells)
-        self._sampler = sampler
-        world = World(
-            self.layout, cfg, starts, cells, np.random.default_rng(obstacle_ss), self._field
-        )
-        poses0, _ = world.state()
-        overlap = world.clearance(poses0, world.bodies(poses0), np.ones(cfg.n_robots, bool))
-        bad = np.flatnonzero(overlap < -0.01)
-        if len(bad):
+        # random starts (cells and headings) are drawn again while a footprint overlaps a shelf,
+        # a wall or another robot (on floor plans with cells smaller than the robot); given
+        # starts are the user's, and an overlap there is an error
+        drawn = cfg.tasks.starts is None and cfg.tasks.scenario is None
+        for attempt in range(1, START_DRAWS + 1):
+            starts, goals, start_cells = sampler.starts_and_goals()
+            ob = cfg.obstacles
+            cells = sampler.obstacle_cells(ob.n_workers + ob.n_carts, start_cells)
+            world = World(
+                self.layout, cfg, starts, cells, np.random.default_rng(obstacle_ss), self._field
+            )
+            poses0, _ = world.state()
+            overlap = world.clearance(poses0, world.bodies(poses0), np.ones(cfg.n_robots, bool))
+            bad = np.flatnonzero(overlap < -0.01)
+            if not len(bad):
+                break
+            if drawn and attempt < START_DRAWS:
+                continue
             i = int(bad[0])
+            tries = f" in each of {START_DRAWS} random draws" if drawn else ""
             raise TaskError(
                 f"the footprint of robot_{i} at start {tuple(np.round(starts[i], 3))} overlaps a "
-                f"shelf, wall or robot by {-overlap[i]:.3f} m; move the start or turn it"
+                f"shelf, wall or robot by {-overlap[i]:.3f} m{tries}; move the start or turn "
+                "it, or use fewer robots"
             )
+        self._sampler = sampler
         self.world = world
         n = cfg.n_robots
         self.agents = list(self.possible_agents)
