@@ -100,6 +100,12 @@ CLAIMS = (
             ("collisions_total", "events_per_task"), "ppo_dwa", ("aco_dwa_fixed",), HANDLING, -1
         ),
     ),
+    Claim(
+        "(not in the paper) a PPO local controller on the ACO path (aco_ppo) has fewer "
+        "contact events per task than ACO-DWA and completes more tasks (16 robots)",
+        _family(("events_per_task",), "aco_ppo", ("aco_dwa",), ("handling16",), -1)
+        + _family(("tasks_completed",), "aco_ppo", ("aco_dwa",), ("handling16",), 1),
+    ),
 )
 TURN_METRICS = {"turns", "plan_turns", "in_place_rotations", "heading_change"}
 

@@ -95,15 +95,19 @@ def _probe(values, ox, oy, res, x, y, c, s, probes, p):
 
 
 @njit(cache=True, inline="always")
+def _above(probes, lo, hi, f_lo, f_hi, m, g):
+    # the segment's Lipschitz bound (f_lo + f_hi − g·length)/2 of the reads between probes lo
+    # and hi (read: f_lo, f_hi) exceeds m, 1e-9 against rounding (see edge_bound)
+    length = math.hypot(probes[hi, 0] - probes[lo, 0], probes[hi, 1] - probes[lo, 1])
+    return 0.5 * (f_lo + f_hi - g * length) - 1e-9 > m
+
+
+@njit(cache=True, inline="always")
 def _run_min(values, ox, oy, res, x, y, c, s, probes, lo, hi, f_lo, f_hi, m, g, prune):
-    # min(m, reads of probes lo+1 .. hi-1) on a straight edge between the read probes lo, hi;
-    # skipped when the segment's Lipschitz bound (f_lo + f_hi − g·length)/2 exceeds m
-    if hi - lo < 2:
+    # min(m, reads of probes lo+1 .. hi-1) on a straight edge between the read probes lo, hi,
+    # unless the segment bound skips them
+    if hi - lo < 2 or (prune and _above(probes, lo, hi, f_lo, f_hi, m, g)):
         return m
-    if prune:
-        length = math.hypot(probes[hi, 0] - probes[lo, 0], probes[hi, 1] - probes[lo, 1])
-        if 0.5 * (f_lo + f_hi - g * length) - 1e-9 > m:
-            return m
     for p in range(lo + 1, hi):
         m = min(m, _probe(values, ox, oy, res, x, y, c, s, probes, p))
     return m
@@ -116,12 +120,8 @@ def _edge_min(values, ox, oy, res, x, y, c, s, probes, lo, hi, m, g, prune):
     f_lo = _probe(values, ox, oy, res, x, y, c, s, probes, lo)
     f_hi = _probe(values, ox, oy, res, x, y, c, s, probes, hi)
     m = min(m, f_lo, f_hi)
-    if hi - lo < 2:
+    if hi - lo < 2 or (prune and _above(probes, lo, hi, f_lo, f_hi, m, g)):
         return m
-    if prune:
-        length = math.hypot(probes[hi, 0] - probes[lo, 0], probes[hi, 1] - probes[lo, 1])
-        if 0.5 * (f_lo + f_hi - g * length) - 1e-9 > m:
-            return m
     mid = (lo + hi) // 2
     f_mid = _probe(values, ox, oy, res, x, y, c, s, probes, mid)
     m = min(m, f_mid)

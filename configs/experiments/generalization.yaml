@@ -48,7 +48,10 @@ scenarios:
     overrides: {layout: "generated:1007", n_robots: 4, tasks.mode: handling,
                 obstacles.n_workers: 2, max_cycles: 400}
     seeds: {count: 5, base: 1000}
-policies: [aco_dwa, aco, ga, dwa, astar_dwa]
+# aco_ppo: the PPO local controller on its ACO path, trained on the paper site only (these maps
+# are unseen). ppo_dwa is left to the paper suite: its DWA doubles aco_dwa's time, over this
+# suite's 20-minute budget (docs/evaluation.md, Suites).
+policies: [aco_dwa, aco, ga, dwa, astar_dwa, aco_ppo]
 seeds: {count: 10, base: 1000}
 baseline: aco_dwa
 output: results/generalization

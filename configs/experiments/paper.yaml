@@ -10,7 +10,7 @@
 # docs/evaluation.md): the same seeds for every policy, so the comparisons are paired.
 # Sized for the 15-minute target on 2 cores with 2 workers (docs/evaluation.md, Suites): 12 seeds
 # per handling scenario, the fewest with which a paired sign-flip test can still pass Holm's
-# correction over the report's family (smallest exact p 2 / 2^12 = 0.0005); 848 episodes.
+# correction over the report's family (smallest exact p 2 / 2^12 = 0.0005); 954 episodes.
 # Interrupt at will and continue with --resume.
 name: paper
 scenarios:
@@ -45,6 +45,9 @@ policies:
   - random
   # the learned counterpart of the pheromone-adapted weights (docs/rl.md)
   - {spec: "agents.ppo:PPODWAPolicy", label: ppo_dwa, params: {checkpoint: agents/checkpoints/ppo_dwa.zip}}
+  # the PPO local controller on the robot's own ACO path (agents/checkpoints/aco_ppo.zip,
+  # trained on the paper site in handling mode, tuning seeds; docs/rl.md)
+  - aco_ppo
 seeds: {count: 20, base: 1000}
 baseline: aco_dwa
 output: results/paper
