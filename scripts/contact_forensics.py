@@ -331,6 +331,42 @@ def run_jobs(fn: Any, jobs: list[tuple], n_jobs: int) -> list[dict[str, Any]]:
     return [fn(*j) for j in jobs]
 
 
+def report(
+    results: list[dict[str, Any]],
+    key: str,
+    policies: list[str],
+    table_fn: Any,
+    *,
+    show: bool = False,
+    json_path: str | None = None,
+    t0: float | None = None,
+) -> int:
+    """Prints a sweep's table and returns the exit status 0.
+
+    With ``show`` every ``results[i][key]`` item is printed first; with ``t0`` the wall time
+    since it after the table; with ``json_path`` the results are written there.
+    """
+    if show:
+        for r in results:
+            for item in r[key]:
+                print(item)
+    print(table_fn(results, [p for p in policies if any(r["policy"] == p for r in results)]))
+    if t0 is not None:
+        print(f"wall {time.perf_counter() - t0:.0f} s")
+    if json_path:
+        Path(json_path).write_text(json.dumps(results, indent=1, default=float))
+    return 0
+
+
+def reclassified(path: str, key: str, classify_fn: Any) -> list[dict[str, Any]]:
+    """A ``--json`` file's results with every ``key`` item's cause classified again."""
+    results = json.loads(Path(path).read_text())
+    for r in results:
+        for item in r[key]:
+            item["cause"] = classify_fn(item)
+    return results
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -351,12 +387,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     policies = args.policies.split(",")
     if args.load:
-        results = json.loads(Path(args.load).read_text())
-        for r in results:
-            for e in r["events"]:
-                e["cause"] = classify(e)
-        print(table(results, [p for p in policies if any(r["policy"] == p for r in results)]))
-        return 0
+        return report(reclassified(args.load, "events", classify), "events", policies, table)
     over = {k: yaml.safe_load(v) for k, v in (kv.split("=", 1) for kv in args.set)}
     jobs = [
         (p, lay, args.scenario, s, args.steps, args.robots, args.workers, args.min_distance, over)
@@ -366,15 +397,7 @@ def main(argv: list[str] | None = None) -> int:
     ]
     t0 = time.perf_counter()
     results = run_jobs(run_one, jobs, args.jobs)
-    if args.events:
-        for r in results:
-            for e in r["events"]:
-                print(e)
-    print(table(results, policies))
-    print(f"wall {time.perf_counter() - t0:.0f} s")
-    if args.json:
-        Path(args.json).write_text(json.dumps(results, indent=1, default=float))
-    return 0
+    return report(results, "events", policies, table, show=args.events, json_path=args.json, t0=t0)
 
 
 if __name__ == "__main__":

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 import sys
 import time
 from collections import Counter
@@ -30,7 +29,14 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 
-from contact_forensics import TRACE_FIELDS, parse_seeds, run_jobs, run_one  # noqa: E402
+from contact_forensics import (  # noqa: E402
+    TRACE_FIELDS,
+    parse_seeds,
+    reclassified,
+    report,
+    run_jobs,
+    run_one,
+)
 
 from acodwa_env.metrics import DEADLOCK_PROGRESS, DEADLOCK_WINDOW, stuck_intervals  # noqa: E402
 
@@ -206,12 +212,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     policies = args.policies.split(",")
     if args.load:
-        results = json.loads(Path(args.load).read_text())
-        for r in results:
-            for s in r["stalls"]:
-                s["cause"] = classify(s)
-        print(table(results, [p for p in policies if any(r["policy"] == p for r in results)]))
-        return 0
+        return report(reclassified(args.load, "stalls", classify), "stalls", policies, table)
     jobs = [
         (p, lay, args.scenario, s, args.steps, args.robots, args.workers, args.min_distance)
         for p in policies
@@ -220,15 +221,7 @@ def main(argv: list[str] | None = None) -> int:
     ]
     t0 = time.perf_counter()
     results = run_jobs(run_traced, jobs, args.jobs)
-    if args.stalls:
-        for r in results:
-            for s in r["stalls"]:
-                print(s)
-    print(table(results, policies))
-    print(f"wall {time.perf_counter() - t0:.0f} s")
-    if args.json:
-        Path(args.json).write_text(json.dumps(results, indent=1, default=float))
-    return 0
+    return report(results, "stalls", policies, table, show=args.stalls, json_path=args.json, t0=t0)
 
 
 if __name__ == "__main__":
