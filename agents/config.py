@@ -110,6 +110,10 @@ class PathSettings(FrozenConfig):
     n_waypoints: int = Field(5, ge=1, le=32, description="waypoints ahead in the observation (K)")
     spacing: float = Field(1.0, gt=0, le=10, description="arc length between waypoints, m")
     path_reward: float = Field(1.0, ge=0, description="reward per metre of progress on the path")
+    residual: bool = Field(
+        False, description="the action corrects the tracker's command along the path"
+    )
+    base_planner: str = Field("aco", description="planner config of that tracker (residual)")
 
 
 class TrainConfig(FrozenConfig):

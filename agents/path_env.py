@@ -9,6 +9,10 @@ K waypoints of the robot's plan in its frame and its progress along the plan
 config) plus ``path_reward`` per metre of progress along the plan (the decrease of the distance
 still to go along it, :meth:`~agents.path_following.PathFollower.update`). Plans are cached per
 (start cell, goal cell) in each process (``cache=True``; see :mod:`agents.path_following`).
+
+With ``residual=True`` the executed action is ``clip(base + action, -1, 1)``, the base being the
+``aco`` tracker's command along the same path (:mod:`agents.residual`), and the observation ends
+with that base command.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from acodwa_env.config import EnvConfig, load_config
 from acodwa_env.env import WarehouseEnv
 from acodwa_env.env.observations import ObservationFlattener
 from agents.path_following import PathFollower, n_features
+from agents.residual import TrackerBase, combine
 
 
 class PathFollowEnv(ParallelEnv):
@@ -37,6 +42,8 @@ class PathFollowEnv(ParallelEnv):
         n_waypoints: waypoints in the observation (K).
         spacing: arc length between waypoints, m.
         path_reward: reward per metre of progress along the plan.
+        residual: the action corrects the tracker's command along the plan (module docstring).
+        base_planner: planner config of that tracker (``aco``).
         cache: reuse plans per (start cell, goal cell) in this process.
     """
 
@@ -50,6 +57,8 @@ class PathFollowEnv(ParallelEnv):
         n_waypoints: int = 5,
         spacing: float = 1.0,
         path_reward: float = 1.0,
+        residual: bool = False,
+        base_planner: str = "aco",
         cache: bool = True,
     ) -> None:
         cfg = load_config(config, {"observation": "dict"})
@@ -65,8 +74,11 @@ class PathFollowEnv(ParallelEnv):
             for a in self.possible_agents
         }
         self.path_reward = float(path_reward)
+        self.bases = (
+            {a: TrackerBase(base_planner) for a in self.possible_agents} if residual else None
+        )
         self._flat: Any = None
-        dim = cfg.lidar.n_rays + 8 + n_features(n_waypoints)
+        dim = cfg.lidar.n_rays + 8 + n_features(n_waypoints, residual)
         self._obs_space = spaces.Box(-1.0, 1.0, (dim,), np.float32)
         self.observation_spaces = dict.fromkeys(self.possible_agents, self._obs_space)
         self.action_spaces = {a: self.env.action_space(a) for a in self.possible_agents}
@@ -86,6 +98,8 @@ class PathFollowEnv(ParallelEnv):
             follower = self.followers[a]
             gains[a] = follower.update(o)
             extra = follower.features(np.asarray(o["pose"], dtype=np.float64))
+            if self.bases is not None:
+                extra = np.concatenate([extra, self.bases[a].command(o, follower)])
             out[a] = np.concatenate([self._flat(o), extra]).astype(np.float32)
         return out, gains
 
@@ -100,13 +114,18 @@ class PathFollowEnv(ParallelEnv):
         self.agents = list(self.env.agents)
         for i, a in enumerate(self.agents):
             self.followers[a].reset(self.env.episode_context(a), seed=int(policy_seeds[i]))
+            if self.bases is not None:
+                self.bases[a].reset(self.env.episode_context(a))
         self._flat = ObservationFlattener(self.env.episode_context(self.agents[0]))
         feats, _ = self._features(obs)
         return feats, infos
 
     def step(self, actions: Mapping[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         """Steps the env; adds ``path_reward`` x the progress along each robot's plan."""
-        obs, rewards, terms, truncs, infos = self.env.step(dict(actions))
+        actions = dict(actions)
+        if self.bases is not None:  # the base command computed with the last observation
+            actions = {a: combine(self.bases[a].last, act) for a, act in actions.items()}
+        obs, rewards, terms, truncs, infos = self.env.step(actions)
         feats, gains = self._features(obs)
         rewards = dict(rewards)
         for a, gain in gains.items():

@@ -47,9 +47,12 @@ _PLAN_CACHE: dict[tuple[str, str, Cell, Cell], NDArray[np.float64]] = {}
 """Plans per (planner config, layout, start cell, goal cell), filled with ``cache=True``."""
 
 
-def n_features(n_waypoints: int) -> int:
-    """Features :meth:`PathFollower.features` appends: 2 per waypoint, then the progress."""
-    return 2 * n_waypoints + 1
+def n_features(n_waypoints: int, residual: bool = False) -> int:
+    """Features ``aco_ppo`` appends: 2 per waypoint, the progress, the base's (v, ω).
+
+    The base command (2 features) comes last and only with ``residual`` (:mod:`agents.residual`).
+    """
+    return 2 * n_waypoints + 1 + (2 if residual else 0)
 
 
 class PathFollower:
@@ -216,6 +219,31 @@ class PathFollower:
         k = int(np.argmin(dist))
         self._seg = lo + k
         return float(self._cum[self._seg] + t[k] * np.hypot(*ab[k])), float(dist[k])
+
+    def point_ahead(self, distance: float) -> tuple[NDArray[np.float64], bool]:
+        """The point ``distance`` m of arc length past the projection; True if it is the goal.
+
+        The goal is returned once the path ends sooner (a tracker's look-ahead target).
+        """
+        s = self.progress + float(distance)
+        if s >= self.length:
+            return self.goal.copy(), True
+        return self._at(s), False
+
+    def _at(self, s: float) -> NDArray[np.float64]:
+        """The path point at arc length ``s``."""
+        path = self.path
+        assert path is not None
+        return np.array([np.interp(s, self._cum, path[:, 0]), np.interp(s, self._cum, path[:, 1])])
+
+    def path_ahead(self, length: float) -> NDArray[np.float64]:
+        """The path from the projection over the next ``length`` m (its vertices in between)."""
+        path = self.path
+        assert path is not None
+        s0 = self.progress
+        start = self._at(s0)
+        inside = (self._cum > s0) & (self._cum <= s0 + float(length))
+        return np.vstack([start, path[inside]])
 
     def features(self, pose: NDArray[np.floating]) -> NDArray[np.float32]:
         """K waypoints ahead in the robot frame (/ K·spacing) and the progress (see module)."""

@@ -37,6 +37,7 @@ from acodwa_env.env.observations import ObservationFlattener
 from acodwa_env.errors import CheckpointError
 from acodwa_env.policy import EpisodeContext
 from agents.path_following import PathFollower, n_features
+from agents.residual import TrackerBase, combine
 from agents.weights_env import WeightedNavigation
 
 #: Version of the flat observation layout (see acodwa_env.env.observations). Checked on load.
@@ -365,12 +366,14 @@ class ACOPPOPolicy(PPOPolicy):
                 f"checkpoint {self.source} was trained with path.n_waypoints={k}, asked for "
                 f"n_waypoints={n_waypoints}: pass n_waypoints={k} or retrain with K={n_waypoints}"
             )
-        expected = int(self.meta["n_rays"]) + 8 + n_features(k)
+        residual = bool(path.get("residual", False))
+        expected = int(self.meta["n_rays"]) + 8 + n_features(k, residual)
         if int(self.meta["obs_dim"]) != expected:
+            base = " + 2 base" if residual else ""
             raise CheckpointError(
                 f"checkpoint {self.source}: obs_dim={self.meta['obs_dim']} does not match "
-                f"lidar.n_rays={self.meta['n_rays']} + 8 + 2 x {k} waypoints + 1 = {expected}; "
-                "the zip is not an aco_ppo checkpoint of this code: retrain it"
+                f"lidar.n_rays={self.meta['n_rays']} + 8 + 2 x {k} waypoints + 1{base} = "
+                f"{expected}; the zip is not an aco_ppo checkpoint of this code: retrain it"
             )
         over = dict(path.get("planner_overrides", {})) | dict(planner_overrides or {})
         self.follower = PathFollower(
@@ -380,11 +383,14 @@ class ACOPPOPolicy(PPOPolicy):
             spacing=float(path.get("spacing", 1.0)),
             cache=cache,
         )
+        self.base = TrackerBase(str(path.get("base_planner", "aco"))) if residual else None
 
     def reset(self, context: EpisodeContext, *, seed: int | None = None) -> None:
         """Checks the context, then plans the first path."""
         super().reset(context, seed=seed)
         self.follower.reset(context, seed=seed)
+        if self.base is not None:
+            self.base.reset(context)
 
     def act(self, observation: Mapping[str, NDArray[np.float32]]) -> NDArray[np.float32]:
         """Replans if needed, then returns the actor's action on observation + path features."""
@@ -392,9 +398,13 @@ class ACOPPOPolicy(PPOPolicy):
             raise TypeError("ACOPPOPolicy needs the dict observation (it reads pose and goal)")
         self.follower.update(observation)
         extra = self.follower.features(np.asarray(observation["pose"], dtype=np.float64))
+        if self.base is not None:
+            extra = np.concatenate([extra, self.base.command(observation, self.follower)])
         obs = np.concatenate([self._observation(observation), extra]).astype(np.float32)
-        action = predict(self.model, obs, self.deterministic)
-        return np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)
+        action = np.clip(np.asarray(predict(self.model, obs, self.deterministic)), -1.0, 1.0)
+        if self.base is not None:
+            return combine(self.base.last, action)
+        return action.astype(np.float32)
 
     def stats(self) -> dict[str, Any]:
         """The global layer's plan counts."""

@@ -167,7 +167,8 @@ def checkpoint_metadata(cfg: TrainConfig, config: EnvConfig) -> dict[str, Any]:
     from agents.ppo import observation_metadata
     from agents.weights_env import N_FEATURES
 
-    extra = {"ppo": 0, "ppo_dwa": N_FEATURES, "aco_ppo": n_features(cfg.path.n_waypoints)}
+    aco_ppo = n_features(cfg.path.n_waypoints, cfg.path.residual)
+    extra = {"ppo": 0, "ppo_dwa": N_FEATURES, "aco_ppo": aco_ppo}
     meta = observation_metadata(config, extra[cfg.agent])
     meta |= {"kind": cfg.agent, "train_name": cfg.name}
     if cfg.agent == "ppo_dwa":

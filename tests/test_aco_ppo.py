@@ -269,3 +269,55 @@ def test_shipped_checkpoint_runs_as_the_planner_name_aco_ppo():
         a = pol.act(obs["robot_0"])
         assert a.shape == (2,) and np.all(np.abs(a) <= 1)
         obs, *_ = env.step({"robot_0": a})
+
+
+def test_residual_env_executes_the_tracker_command_plus_the_action(monkeypatch):
+    """With residual=True the env adds the actor's output to the tracker's command, clipped."""
+    from agents.residual import N_BASE_FEATURES
+
+    penv = PathFollowEnv(ENV | {"max_cycles": 200}, planner_overrides=FAST, residual=True)
+    obs, _ = penv.reset(seed=2)
+    assert obs["robot_0"].shape == (32 + 8 + n_features(5) + N_BASE_FEATURES,)
+    assert n_features(5, residual=True) == n_features(5) + N_BASE_FEATURES
+    sent: list[dict[str, np.ndarray]] = []
+    step = penv.env.step
+
+    def record(actions):
+        sent.append({a: np.array(v) for a, v in actions.items()})
+        return step(actions)
+
+    monkeypatch.setattr(penv.env, "step", record)
+    assert penv.bases is not None
+    nudge = np.array([-0.3, 0.8], np.float32)
+    for k in range(120):
+        bases = {a: penv.bases[a].last.copy() for a in penv.agents}
+        for a in penv.agents:  # the observation ends with the base command
+            np.testing.assert_array_equal(obs[a][-N_BASE_FEATURES:], bases[a])
+        act = nudge if k == 0 else np.zeros(2, np.float32)
+        obs, _, _, _, infos = penv.step(dict.fromkeys(penv.agents, act))
+        for a, v in sent[-1].items():
+            np.testing.assert_allclose(v, np.clip(bases[a] + act, -1, 1), atol=1e-7)
+    # the zero action is the tracker along the plan: the robots make progress along it
+    progress = sum(f.progress for f in penv.followers.values())
+    assert progress > 3.0 or any(i.get("tasks_completed", 0) for i in infos.values())
+
+
+def test_residual_checkpoint_acts_as_base_plus_actor(tmp_path, monkeypatch):
+    import agents.ppo
+
+    out = tmp_path / "res"
+    cfg = TINY | {"output": str(out), "path": TINY["path"] | {"residual": True}}
+    train(load_train_config(cfg))
+    ckpt = out / "final_model.zip"
+    pol = ACOPPOPolicy(checkpoint=ckpt, planner_overrides=FAST)
+    assert pol.meta["path"]["residual"] and pol.base is not None
+    assert pol.meta["obs_dim"] == 32 + 8 + n_features(4, residual=True)
+    env, obs = _context(seed=4)
+    pol.reset(env.episode_context("robot_0"), seed=0)
+    monkeypatch.setattr(agents.ppo, "predict", lambda *a, **k: np.zeros(2, np.float32))
+    a = pol.act(obs["robot_0"])
+    np.testing.assert_array_equal(a, pol.base.last)  # a zero actor output drives the tracker
+    # metadata that claims no residual no longer adds up to the network input
+    bad = _with_metadata(ckpt, tmp_path / "bad.zip", lambda m: m["path"].update(residual=False))
+    with pytest.raises(CheckpointError, match="obs_dim"):
+        ACOPPOPolicy(checkpoint=bad, planner_overrides=FAST)

@@ -1,0 +1,111 @@
+"""``aco_ppo``'s residual base: the pure-pursuit command along the robot's own ACO path.
+
+With ``path.residual: true`` the learner does not drive from scratch: each step a
+:class:`TrackerBase` computes the command of the ``aco`` baseline's executor (the pure-pursuit
+tracker of ``configs/planners/aco.yaml``, with its 1 s time-to-collision stop and its back-off,
+``docs/algorithms.md`` §3.2) towards the look-ahead point of the
+:class:`~agents.path_following.PathFollower`'s path, and the actor's action is added to it in
+the env's normalised action space (``clip(base + a, -1, 1)``: the actor can still command any
+(v, ω)). The base command is part of the observation. This is residual reinforcement learning
+(the policy learns a correction of a fixed controller, Johannink et al. 2019; Silver et al. 2018)
+and it is the reading of the paper's split that ``docs/rl.md`` ("aco_ppo") takes: the plan and
+its executor set the route, the learned layer "adjusts the direction of motion and speed of the
+robot timely according to the local obstacle distribution". With the actor's output at zero the
+robot drives as the ``aco`` tracker would on ``aco_dwa``'s plan; the ``aco`` rows of the suites
+are that ablation.
+
+The base uses what the robot has: its pose, velocity, lidar, the floor plan and its own plan.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from acodwa_env.errors import ConfigError
+from acodwa_env.kinematics import encode_action
+from acodwa_env.policy import EpisodeContext
+from agents.path_following import PathFollower
+from baselines.local_controllers.scan import process_scan
+from baselines.local_controllers.tracker import PurePursuitTracker
+from baselines.navigation_policy import speed_cap
+from baselines.registry import load_planner_config
+
+#: Features the residual base adds to the observation: its normalised (v, ω).
+N_BASE_FEATURES = 2
+
+
+class TrackerBase:
+    """The tracker command along a :class:`PathFollower`'s path (module docstring).
+
+    Args:
+        planner: planner config whose ``local_controller`` (a ``tracker``) and
+            ``navigation`` (look-ahead, corner speed) give the base (``aco``).
+
+    Raises:
+        ConfigError: a planner config whose local controller is not the tracker.
+    """
+
+    def __init__(self, planner: str = "aco") -> None:
+        cfg = load_planner_config(planner)
+        if cfg.local_controller is None or cfg.local_controller.name != "tracker":
+            raise ConfigError(
+                f"residual base planner {planner!r} has no tracker local controller; "
+                "use a config with local_controller.name: tracker (aco)"
+            )
+        self.tracker = PurePursuitTracker(**cfg.local_controller.params)
+        nav = cfg.navigation
+        self.lookahead, self.local_path_length = nav.lookahead, nav.local_path_length
+        self.corner_speed, self.corner_margin = nav.corner_speed, nav.corner_margin
+        self.context: EpisodeContext | None = None
+        self.last = np.zeros(N_BASE_FEATURES, dtype=np.float32)
+
+    def reset(self, context: EpisodeContext) -> None:
+        """Takes the robot model of a new episode."""
+        self.context = context
+        self.tracker.reset(context)
+        self.last = np.zeros(N_BASE_FEATURES, dtype=np.float32)
+
+    def command(
+        self, observation: Mapping[str, NDArray[np.float32]], follower: PathFollower
+    ) -> NDArray[np.float32]:
+        """The tracker's normalised (v, ω) on the follower's path (after its ``update``)."""
+        ctx = self.context
+        if ctx is None:
+            raise RuntimeError("aco_ppo residual base: call reset(context) first")
+        pose = np.asarray(observation["pose"], dtype=np.float64)
+        vel = np.asarray(observation["velocity"], dtype=np.float64)
+        scan = process_scan(
+            observation["lidar"], ctx.ray_angles, pose, ctx.lidar.range, follower.field
+        )
+        target, final = follower.point_ahead(self.lookahead)
+        ahead = follower.path_ahead(self.local_path_length)
+        lim = ctx.robot.limits
+        cap = speed_cap(
+            pose[:2], follower.goal, ahead, lim, ctx.goal_tolerance, self.corner_speed,
+            self.corner_margin,
+        )  # fmt: skip
+        del final  # the tracker's stop check always gets the goal, as in the aco stack
+        # slow down while the target is off-axis (the aco stack's ``regulated`` rule)
+        alpha = math.atan2(target[1] - pose[1], target[0] - pose[0]) - pose[2]
+        cap = min(cap, max(lim.v_max * math.cos(alpha), 0.0))
+        d = self.tracker.compute(
+            pose.tolist(), vel.tolist(), target.tolist(), scan, goal=follower.goal.tolist(),
+            speed_cap=cap,
+        )  # fmt: skip
+        self.last = encode_action(d.v, d.w, lim)
+        return self.last
+
+    def stats(self) -> dict[str, Any]:
+        """Whether the tracker is blocked now (its TTC stop)."""
+        return {"base_blocked": bool(self.tracker.blocked)}
+
+
+def combine(base: NDArray[np.floating], action: NDArray[np.floating]) -> NDArray[np.float32]:
+    """The executed normalised action: ``clip(base + action, -1, 1)`` (module docstring)."""
+    out = np.asarray(base, dtype=np.float32) + np.asarray(action, dtype=np.float32)
+    return np.clip(out, -1.0, 1.0).astype(np.float32)
