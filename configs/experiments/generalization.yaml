@@ -48,10 +48,12 @@ scenarios:
     overrides: {layout: "generated:1007", n_robots: 4, tasks.mode: handling,
                 obstacles.n_workers: 2, max_cycles: 400}
     seeds: {count: 5, base: 1000}
-# aco_ppo: the PPO local controller on its ACO path, trained on the paper site only (these maps
-# are unseen). ppo_dwa is left to the paper suite: its DWA doubles aco_dwa's time, over this
-# suite's 20-minute budget (docs/evaluation.md, Suites).
-policies: [aco_dwa, aco, ga, dwa, astar_dwa, aco_ppo]
+# aco_ppo: the PPO local controller on its ACO path, and ppo, its goal-only ablation, both
+# trained on the paper site only (these maps are unseen; ppo's pose and goal features are
+# normalised by the paper site's extent, and it warns so). ppo_dwa is left to the paper suite:
+# its DWA doubles aco_dwa's time, over this suite's 20-minute budget (docs/evaluation.md, Suites).
+policies:
+  [aco_dwa, aco, ga, dwa, astar_dwa, aco_ppo, {spec: "ppo:agents/checkpoints/ppo_paper.zip", label: ppo}]
 seeds: {count: 10, base: 1000}
 baseline: aco_dwa
 output: results/generalization

@@ -10,7 +10,7 @@
 # docs/evaluation.md): the same seeds for every policy, so the comparisons are paired.
 # Sized for the 15-minute target on 2 cores with 2 workers (docs/evaluation.md, Suites): 12 seeds
 # per handling scenario, the fewest with which a paired sign-flip test can still pass Holm's
-# correction over the report's family (smallest exact p 2 / 2^12 = 0.0005); 954 episodes.
+# correction over the report's family (smallest exact p 2 / 2^12 = 0.0005); 1060 episodes.
 # Interrupt at will and continue with --resume.
 name: paper
 scenarios:
@@ -48,6 +48,9 @@ policies:
   # the PPO local controller on the robot's own ACO path (agents/checkpoints/aco_ppo.zip,
   # trained on the paper site in handling mode, tuning seeds; docs/rl.md)
   - aco_ppo
+  # the goal-only ablation of aco_ppo: PPO on the same task without a path
+  # (agents/checkpoints/ppo_paper.zip, configs/train/ppo_paper.yaml; docs/rl.md)
+  - {spec: "ppo:agents/checkpoints/ppo_paper.zip", label: ppo}
 seeds: {count: 20, base: 1000}
 baseline: aco_dwa
 output: results/paper
