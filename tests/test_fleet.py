@@ -293,3 +293,80 @@ def test_a_robot_that_has_waited_long_is_planned_first():
     assert PrioritizedPlanner(BAY, priority="robot_id", promote_after=100).order(tasks) == [
         1, 2, 0, 3,
     ]  # fmt: skip
+
+
+def test_two_robots_reporting_one_cell_are_both_planned():
+    """Of two robots in one planning cell the later takes a cell of its footprint.
+
+    Left out of the plan, it was planned through and never got a plan of its own while the
+    other could not turn away from it: both stood for the whole episode.
+    """
+    from baselines.fleet.policy import _distinct_cells
+
+    grid = parse_ascii("......\n......\n......").grid
+    tasks = {
+        0: FleetTask((1, 1), (5, 1), also=((2, 1),)),
+        1: FleetTask((1, 1), (5, 2), also=((1, 2), (0, 1))),
+        2: FleetTask((1, 0), (5, 0)),
+    }
+    out = _distinct_cells(tasks, grid, blocked=[(0, 1)])
+    assert out[0] == tasks[0] and out[2] == tasks[2]
+    assert out[1].cell == (1, 2) and set(out[1].also) == {(1, 1), (0, 1)}
+    plans = PrioritizedPlanner(grid, window=10).plan(out)
+    assert sorted(plans) == [0, 1, 2] and not find_conflicts(plans, 10)
+    # with nothing of its own to take, it is left out as before
+    crowded = {**tasks, 3: FleetTask((1, 2), (0, 2))}
+    assert 1 not in _distinct_cells(crowded, grid, blocked=[(0, 1)])
+
+
+def test_two_robots_placed_side_by_side_in_one_block_both_leave():
+    """Robots on neighbouring 0.5 m cells of a generated warehouse (one 1 m block, 0.7 m apart).
+
+    Each reaches into the other's turning circle, so neither turned by the circle alone; the
+    later one had no plan (one cell each), and both stood for the whole episode.
+    """
+    import acodwa_env
+    from baselines.registry import make_policy
+
+    env = acodwa_env.parallel_env(
+        "default", layout="generated:1", n_robots=2, fleet_channel=True, max_cycles=400,
+        tasks={"starts": [(1.75, 25.25, 0.856), (1.25, 25.75, 0.773)],
+               "goals": [(9.25, 5.75), (9.25, 11.75)]},
+    )  # fmt: skip
+    obs, _ = env.reset(seed=0)
+    pols = {a: make_policy("fleet_prioritized") for a in env.agents}
+    for i, a in enumerate(env.agents):
+        pols[a].reset(env.unwrapped.episode_context(a), seed=i)
+    events, reached = 0, {}
+    while env.agents:
+        obs, _, _, _, infos = env.step({a: pols[a].act(obs[a]) for a in env.agents})
+        for a, info in infos.items():
+            events += int(info["collisions_robot"]) + int(info["collisions_static"])
+            reached[a] = int(info["tasks_completed"])
+    assert events == 0
+    assert reached == {"robot_0": 1, "robot_1": 1}
+    assert max(p.longest_wait for p in pols.values()) < 100  # 10 s
+
+
+def test_a_turn_in_place_checks_the_headings_it_passes():
+    """Side by side 0.7 m apart: the turning circles overlap, the turns themselves are clear."""
+    import acodwa_env
+    from baselines.registry import make_policy
+
+    env = acodwa_env.parallel_env(
+        "default", layout="generated:1", n_robots=2, fleet_channel=True, max_cycles=10,
+        tasks={"starts": [(1.75, 25.25, 0.856), (1.25, 25.75, 0.773)],
+               "goals": [(9.25, 5.75), (9.25, 11.75)]},
+    )  # fmt: skip
+    obs, _ = env.reset(seed=0)
+    pols = {a: make_policy("fleet_prioritized") for a in env.agents}
+    for i, a in enumerate(env.agents):
+        pols[a].reset(env.unwrapped.episode_context(a), seed=i)
+        pols[a].act(obs[a])  # publishes its pose
+    pol, pose = pols["robot_0"], np.array([1.75, 25.25, 0.856])
+    assert not pol._free_to_turn(pose)  # the other reaches into the circle
+    assert pol._free_to_turn(pose, -2.43)  # the turn to -90° keeps 2 cm from it
+    pol.channel.publish("robot_1", pose=(1.25, 25.75, 0.773), turning=True)
+    assert not pol._free_to_turn(pose, -2.43)  # not while the other turns
+    pol.channel.publish("robot_1", pose=(1.25, 25.5, 0.0), turning=False)  # 0.56 m away
+    assert not pol._free_to_turn(pose, -2.43)  # that turn would sweep into it

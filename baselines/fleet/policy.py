@@ -16,7 +16,8 @@ The policy never reads the simulator's state of other robots: only what they pub
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -50,6 +51,8 @@ class FleetServer:
         self.planner = PrioritizedPlanner(grid, window=window, priority=priority)
         self.replan_every = replan_every
         self.plans: dict[int, list[Cell]] = {}
+        #: robots planned from another cell than the one they reported (two shared a cell)
+        self.moved: dict[int, Cell] = {}
         self.version = 0
         self._step = -1
         self._planned_at = -(10**9)
@@ -86,6 +89,7 @@ class FleetServer:
             if m.get("step", -1) >= step - 1
         }
         goals = {r: t.goal for r, t in tasks.items()}
+        board_cells = {r: t.cell for r, t in tasks.items()}
         blocked: set[Cell] = {
             (int(c[0]), int(c[1]))
             for m in board.values()
@@ -104,7 +108,9 @@ class FleetServer:
         promoted = {r for r, t in tasks.items() if t.waited >= self.planner.promote_after}
         due = step - self._planned_at >= self.replan_every
         if (goals, blocked, backoffs, promoted) != self._basis or due:
-            self.plans = self.planner.plan(_unique_cells(tasks), t0=0, blocked=sorted(blocked))
+            tasks = _distinct_cells(tasks, self.planner.grid, blocked)
+            self.moved = {r: t.cell for r, t in tasks.items() if t.cell != board_cells[r]}
+            self.plans = self.planner.plan(tasks, t0=0, blocked=sorted(blocked))
             self._basis = (goals, blocked, backoffs, promoted)
             self._planned_at = step
             self.version += 1
@@ -136,14 +142,34 @@ class FleetServer:
         return None
 
 
-def _unique_cells(tasks: Mapping[int, FleetTask]) -> dict[int, FleetTask]:
-    """Drops the later robot of two that report one cell (one is between cells): it waits."""
-    seen: set[Cell] = set()
+def _distinct_cells(
+    tasks: Mapping[int, FleetTask], grid: OccupancyGrid, blocked: Collection[Cell]
+) -> dict[int, FleetTask]:
+    """Gives every robot its own cell: of two that report one cell, the later moves over.
+
+    Two robots can stand in one planning cell (robots placed 0.5 m apart on a 0.5 m floor plan
+    share a 1 m block). The lower id keeps the cell. The other, if it has no claims ahead,
+    takes a cell its footprint covers that no other robot reports, covers or claims and no
+    worker blocks (its shared cell stays among the cells it covers); it is then planned like
+    every robot, and the plans of the others avoid it. Only a robot with no such cell is left
+    out of the plan (it waits until the cell is its own).
+    """
     out: dict[int, FleetTask] = {}
     for r in sorted(tasks):
-        if tasks[r].cell not in seen:
-            seen.add(tasks[r].cell)
-            out[r] = tasks[r]
+        t = tasks[r]
+        if t.cell not in {o.cell for o in out.values()}:
+            out[r] = t
+            continue
+        others = {
+            c
+            for k, o in tasks.items()
+            if k != r
+            for c in (o.cell, *o.also, *o.committed, *(out[k].also if k in out else ()))
+        } | {o.cell for o in out.values()}
+        spare = [c for c in t.also if grid.is_free(c) and c not in others and c not in blocked]
+        if spare and not t.committed:
+            also = tuple(c for c in (t.cell, *t.also) if c != spare[0])
+            out[r] = replace(t, cell=spare[0], also=also)
     return out
 
 
@@ -252,6 +278,7 @@ class FleetPolicy:
         self._behind: Cell | None = None  # the cell the robot drove out of last
         self._covered: list[Cell] = [start]
         self._turning = False
+        self._turn_now = self._turn_published = False  # commanded a turn in place this step
         self._spin = 0.0
         self._worker_run = 0
         self.blocked: list[Cell] = []
@@ -318,6 +345,8 @@ class FleetPolicy:
         self.version = self.server.version
         here = self.route[0][0]
         k = plan.index(here) if here in plan[: len(self.route) + 2] else 0
+        if self.server.moved.get(self.robot) == plan[0]:
+            k = 0  # planned from a cell of its footprint (another robot kept the one it reported)
         claimed = len(self.route)
         self.route = [(plan[i], i) for i in range(k, min(k + claimed, len(plan)))]
         self.route = [
@@ -474,10 +503,11 @@ class FleetPolicy:
         if not self._turning:
             self.phase = aligned
             return self._command(0.0, 0.0)
-        if not self._free_to_turn(pose):
+        if not self._free_to_turn(pose, alpha):
             self.phase = "turn_guard"
             return self._command(0.0, 0.0)
         self.phase = "turn"
+        self._turn_now = True
         # the fastest turn that can still stop on the heading (the drive's angular deceleration)
         w = math.copysign(
             min(self.limits.w_max, math.sqrt(1.6 * self.limits.alpha * abs(alpha))), alpha
@@ -492,6 +522,10 @@ class FleetPolicy:
         return min(self.limits.w_max, math.sqrt(1.6 * self.limits.alpha * abs(alpha)))
 
     def _finish(self, phase: str, command: NDArray[np.float32]) -> NDArray[np.float32]:
+        if self._turn_now != self._turn_published:  # the others do not turn into this turn
+            self._turn_published = self._turn_now
+            self.channel.publish(self.context.agent, turning=self._turn_now)
+        self._turn_now = False
         self.phase = phase
         self.phase_steps[phase] = self.phase_steps.get(phase, 0) + 1
         return command
@@ -637,10 +671,18 @@ class FleetPolicy:
                     return False
         return self._free_to_turn(pose)
 
-    def _free_to_turn(self, pose: NDArray[np.float64]) -> bool:
-        """Whether no other robot's published footprint reaches into a turn in place's circle.
+    def _free_to_turn(self, pose: NDArray[np.float64], alpha: float | None = None) -> bool:
+        """Whether a turn in place keeps clear of every other robot's published footprint.
 
-        A robot that stands off its cell's centre can reach into it; it moves on first.
+        Without ``alpha`` (a turn to any heading) no other footprint may reach into the turning
+        circle (the half diagonal, plus 3 cm). With ``alpha`` only the headings the turn passes
+        are checked (from the current heading by ``alpha``, the way :meth:`_turn_towards` turns):
+        the footprint at each of them, every 0.03 rad, must keep ``TURN_CLEARANCE`` from the
+        other footprints, and the other robot must not be turning in place itself (the robots
+        act one after another, so of two that would turn at once the first turns). Two robots
+        standing side by side 0.7 m apart (placed on neighbouring 0.5 m cells) reach into each
+        other's circles, yet either can turn where it stands; by the circle alone neither would
+        ever turn.
         """
         sweep = math.hypot(self._half_length, self._half_width)
         here = pose[:2][None]
@@ -649,9 +691,69 @@ class FleetPolicy:
                 continue
             x, y, th = (np.array([v]) for v in m["pose"])
             d = rectangle_point_distance(x, y, th, here, self._half_length, self._half_width)
-            if float(d[0]) < sweep + 0.03:
+            if float(d[0]) >= sweep + 0.03:
+                continue
+            if alpha is None or m.get("turning"):
+                return False  # (a robot turning there: its footprint sweeps towards this one)
+            headings = pose[2] + np.linspace(0.0, alpha, max(2, int(abs(alpha) / 0.03) + 2))
+            other = (float(x[0]), float(y[0]), float(th[0]))
+            if self._sweep_clearance(pose, headings, other) < TURN_CLEARANCE:
                 return False
         return True
 
+    def _sweep_clearance(
+        self,
+        pose: NDArray[np.float64],
+        headings: NDArray[np.float64],
+        other: tuple[float, float, float],
+    ) -> float:
+        """The least distance between the footprint at ``headings`` (at ``pose``) and ``other``'s.
+
+        Both outlines are sampled every 2 cm; each is measured against the other's rectangle.
+        """
+        hl, hw = self._half_length, self._half_width
+        n = np.full_like(headings, 1.0)
+        mine = rectangle_point_distance(
+            n * pose[0], n * pose[1], headings, _outline(other, hl, hw), hl, hw
+        )
+        ox, oy, oth = (np.array([v]) for v in other)
+        theirs = np.array(
+            [
+                rectangle_point_distance(
+                    ox,
+                    oy,
+                    oth,
+                    _outline((float(pose[0]), float(pose[1]), float(h)), hl, hw),
+                    hl,
+                    hw,
+                )[0]
+                for h in headings
+            ]
+        )
+        return float(min(mine.min(), theirs.min()))
+
     def _command(self, v: float, w: float) -> NDArray[np.float32]:
         return encode_action(v, w, self.limits)
+
+
+#: The least gap a turn in place keeps to another robot's published footprint, m.
+TURN_CLEARANCE = 0.02
+
+
+def _outline(
+    pose: tuple[float, float, float], half_length: float, half_width: float
+) -> NDArray[np.float64]:
+    """Points every 2 cm (at most) along the outline of a footprint at ``pose``, shape (n, 2)."""
+    x, y, th = pose
+    u = np.linspace(-half_length, half_length, int(2 * half_length / 0.02) + 2)
+    v = np.linspace(-half_width, half_width, int(2 * half_width / 0.02) + 2)
+    local = np.concatenate(
+        [
+            np.c_[u, np.full_like(u, half_width)],
+            np.c_[u, np.full_like(u, -half_width)],
+            np.c_[np.full_like(v, half_length), v],
+            np.c_[np.full_like(v, -half_length), v],
+        ]
+    )
+    c, s = math.cos(th), math.sin(th)
+    return np.c_[x + c * local[:, 0] - s * local[:, 1], y + s * local[:, 0] + c * local[:, 1]]
