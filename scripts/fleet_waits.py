@@ -50,7 +50,8 @@ def trace_episode(config: Any, seed: int) -> tuple[dict[int, list[tuple[str, Any
     for i, a in enumerate(agents):
         pols[a].reset(env.unwrapped.episode_context(a), seed=agent_seed(seed, i))
     trace: dict[int, list[tuple[str, Any, int]]] = {pols[a].robot: [] for a in agents}
-    robot_events = static_events = worker_events = tasks = 0
+    robot_events = static_events = worker_events = 0
+    done: dict[str, int] = {}  # goals reached per robot (a robot that arrives may leave)
     while env.agents:
         actions = {a: pols[a].act(obs[a]) for a in env.agents}
         for a in agents:
@@ -62,10 +63,11 @@ def trace_episode(config: Any, seed: int) -> tuple[dict[int, list[tuple[str, Any
         robot_events += sum(int(i["collisions_robot"]) for i in infos.values())
         static_events += sum(int(i["collisions_static"]) for i in infos.values())
         worker_events += sum(int(i["collisions_obstacle"]) for i in infos.values())
-        tasks = max(tasks, sum(int(i["tasks_completed"]) for i in infos.values()))
+        done.update((a, int(i["tasks_completed"])) for a, i in infos.items())
     env.close()
     longest = max(p.longest_wait for p in pols.values())
-    summary = {"robot_events": robot_events, "static_events": static_events, "tasks": tasks}
+    summary = {"robot_events": robot_events, "static_events": static_events}
+    summary["tasks"] = sum(done.values())
     summary["worker_events"] = worker_events
     summary["longest_wait_steps"] = longest
     return trace, summary
