@@ -280,6 +280,7 @@ class FleetPolicy:
         self._turning = False
         self._turn_now = self._turn_published = False  # commanded a turn in place this step
         self._spin = 0.0
+        self._lidar = np.full(len(context.ray_angles), np.inf)
         self._worker_run = 0
         self.blocked: list[Cell] = []
         self._blocked_at = -(10**9)
@@ -319,6 +320,7 @@ class FleetPolicy:
         refused = self._extend_claims(plan)
         self._publish()
         speed, self._spin = (float(v) for v in np.asarray(observation["velocity"])[:2])
+        self._lidar = np.asarray(observation["lidar"], dtype=np.float64)
         command = self._follow(pose, speed, plan, observation)
         if not refused:
             self._wait_run = 0
@@ -504,6 +506,9 @@ class FleetPolicy:
             self.phase = aligned
             return self._command(0.0, 0.0)
         if not self._free_to_turn(pose, alpha):
+            if abs(self._spin) < 0.05 and self._creep_is_clear(pose, target):
+                self.phase = "creep"  # the turn is held: creep straight on towards the target
+                return self._command(CREEP_SPEED, 0.0)
             self.phase = "turn_guard"
             return self._command(0.0, 0.0)
         self.phase = "turn"
@@ -513,6 +518,81 @@ class FleetPolicy:
             min(self.limits.w_max, math.sqrt(1.6 * self.limits.alpha * abs(alpha))), alpha
         )
         return self._command(0.0, w if abs(alpha) >= 0.05 else 0.0)
+
+    def _creep_is_clear(self, pose: NDArray[np.float64], target: NDArray[np.float64]) -> bool:
+        """Whether a robot held from turning may creep straight ahead, towards ``target``.
+
+        Two robots placed side by side can hold each other's turns for ever (neither turns
+        into the other). Driving straight on takes one out of the other's way where the target
+        lies ahead of it (at least 5 cm along the heading), the lidar sees nothing in the lane
+        but robots, and the footprint, over the next ``CREEP_LOOK`` metres, keeps
+        ``TURN_CLEARANCE`` (or, for robots placed closer, the gap it has) from every other
+        robot's published footprint and, inflated by that
+        clearance, from every shelf, and out of the cells that another robot covers or claims
+        (unless the robot covers or claims them itself).
+        """
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        d = target - pose[:2]
+        if float(d[0] * c + d[1] * s) < 0.05:
+            return False
+        hl, hw = self._half_length, self._half_width
+        others = [
+            tuple(float(v) for v in m["pose"])
+            for agent, m in self.channel.read().items()
+            if agent != self.context.agent
+            and "pose" in m
+            and math.hypot(m["pose"][0] - pose[0], m["pose"][1] - pose[1]) < 2.0
+        ]
+        taken = {
+            tuple(k)
+            for agent, m in self.channel.read().items()
+            if agent != self.context.agent
+            for k in m["cells"]
+        }
+        mine = set(self._covered) | {cell for cell, _ in self.route}
+        # the lidar: nothing in the lane just ahead but the robots (they are checked below)
+        x = self._lidar * self._cos
+        y = self._lidar * self._sin
+        lane = (x > 0) & (x < hl + CREEP_LOOK + 0.1) & (np.abs(y) < hw + TURN_CLEARANCE)
+        for i in np.flatnonzero(lane):
+            hx, hy = pose[0] + x[i] * c - y[i] * s, pose[1] + x[i] * s + y[i] * c
+            near = [
+                rectangle_point_distance(
+                    np.array([o[0]]), np.array([o[1]]), np.array([o[2]]),
+                    np.array([[hx, hy]]), hl, hw,
+                )[0]
+                for o in others
+            ]  # fmt: skip
+            if self.floor.is_free(self.floor.world_to_cell(hx, hy)) and min(near, default=1) > 0.03:
+                return False  # a worker or a cart
+        u = np.linspace(0.0, CREEP_LOOK, 4)
+        xs, ys = pose[0] + u * c, pose[1] + u * s
+        for px, py in zip(xs, ys, strict=True):
+            outline = _outline((float(px), float(py), float(pose[2])), hl + TURN_CLEARANCE,
+                               hw + TURN_CLEARANCE)  # fmt: skip
+            for qx, qy in outline:
+                if not self.floor.is_free(self.floor.world_to_cell(float(qx), float(qy))):
+                    return False  # a shelf
+                k = self.grid.world_to_cell(float(qx), float(qy))
+                if k not in mine and k in taken:
+                    return False  # a cell another robot covers or claims
+        th = np.full_like(u, pose[2])
+        for other in others:
+            ox, oy, oth = (np.array([v]) for v in other)
+            gap = np.minimum(
+                rectangle_point_distance(xs, ys, th, _outline(other, hl, hw), hl, hw),
+                [
+                    rectangle_point_distance(
+                        ox, oy, oth, _outline((float(px), float(py), float(pose[2])), hl, hw),
+                        hl, hw,
+                    )[0]
+                    for px, py in zip(xs, ys, strict=True)
+                ],
+            )  # fmt: skip
+            # placed closer than the clearance: creeping must not bring the two closer still
+            if gap[1:].min() < min(TURN_CLEARANCE, gap[0]) - 1e-3:
+                return False
+        return True
 
     def _stoppable_spin(self, alpha: float) -> float:
         """The fastest turn that can still stop on a heading ``alpha`` away, rad/s.
@@ -534,7 +614,8 @@ class FleetPolicy:
         """Dependency waits (total, longest; steps), replans, worker back-offs, phase steps.
 
         The phases: ``drive`` (a straight run), ``arc`` (a turn's arc, or braking for one),
-        ``turn`` (turning in place), ``turn_guard`` (a turn in place held back by a robot
+        ``turn`` (turning in place), ``creep`` (straight on, slowly, while a turn is held),
+        ``turn_guard`` (a turn in place held back by a robot
         reaching into its circle), ``stopped`` (on the stop point), ``dependency_wait``
         (stopped because the next cell was refused), ``worker_stop`` and ``no_plan``.
         """
@@ -738,6 +819,8 @@ class FleetPolicy:
 
 #: The least gap a turn in place keeps to another robot's published footprint, m.
 TURN_CLEARANCE = 0.02
+#: Speed (m/s) and look-ahead (m) of a robot that creeps on while its turn is held.
+CREEP_SPEED, CREEP_LOOK = 0.2, 0.15
 
 
 def _outline(
