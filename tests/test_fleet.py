@@ -319,19 +319,14 @@ def test_two_robots_reporting_one_cell_are_both_planned():
     assert 1 not in _distinct_cells(crowded, grid, blocked=[(0, 1)])
 
 
-def test_two_robots_placed_side_by_side_in_one_block_both_leave():
-    """Robots on neighbouring 0.5 m cells of a generated warehouse (one 1 m block, 0.7 m apart).
-
-    Each reaches into the other's turning circle, so neither turned by the circle alone; the
-    later one had no plan (one cell each), and both stood for the whole episode.
-    """
+def _placed_pair(layout, starts, goals, steps=400):
+    """Two fleet robots placed at ``starts`` (x, y, heading) with ``goals``, no workers."""
     import acodwa_env
     from baselines.registry import make_policy
 
     env = acodwa_env.parallel_env(
-        "default", layout="generated:1", n_robots=2, fleet_channel=True, max_cycles=400,
-        tasks={"starts": [(1.75, 25.25, 0.856), (1.25, 25.75, 0.773)],
-               "goals": [(9.25, 5.75), (9.25, 11.75)]},
+        "default", layout=layout, n_robots=2, fleet_channel=True, max_cycles=steps,
+        tasks={"starts": starts, "goals": goals},
     )  # fmt: skip
     obs, _ = env.reset(seed=0)
     pols = {a: make_policy("fleet_prioritized") for a in env.agents}
@@ -343,9 +338,35 @@ def test_two_robots_placed_side_by_side_in_one_block_both_leave():
         for a, info in infos.items():
             events += int(info["collisions_robot"]) + int(info["collisions_static"])
             reached[a] = int(info["tasks_completed"])
+    return pols, events, reached
+
+
+def test_two_robots_placed_side_by_side_in_one_block_both_leave():
+    """Robots on neighbouring 0.5 m cells of a generated warehouse (one 1 m block, 0.7 m apart).
+
+    Each reaches into the other's turning circle, so neither turned by the circle alone; the
+    later one had no plan (one cell each), and both stood for the whole episode.
+    """
+    pols, events, reached = _placed_pair(
+        "generated:1", [(1.75, 25.25, 0.856), (1.25, 25.75, 0.773)], [(9.25, 5.75), (9.25, 11.75)]
+    )
     assert events == 0
     assert reached == {"robot_0": 1, "robot_1": 1}
     assert max(p.longest_wait for p in pols.values()) < 100  # 10 s
+
+
+def test_robots_placed_nearly_touching_creep_out_of_each_others_way():
+    """Placed 2 cm apart in one block, each robot's turn towards its plan sweeps into the other.
+
+    The one whose next cell lies ahead creeps straight on until it can turn; before, both held
+    their turns for the whole episode.
+    """
+    pols, events, reached = _placed_pair(
+        "generated:8", [(17.75, 1.75, -0.999), (17.25, 1.25, 3.136)], [(31.25, 12.25), (2.75, 5.75)]
+    )
+    assert events == 0
+    assert reached == {"robot_0": 1, "robot_1": 1}
+    assert sum(p.phase_steps.get("creep", 0) for p in pols.values()) > 0
 
 
 def test_a_turn_in_place_checks_the_headings_it_passes():
