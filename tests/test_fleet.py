@@ -391,3 +391,30 @@ def test_a_turn_in_place_checks_the_headings_it_passes():
     assert not pol._free_to_turn(pose, -2.43)  # not while the other turns
     pol.channel.publish("robot_1", pose=(1.25, 25.5, 0.0), turning=False)  # 0.56 m away
     assert not pol._free_to_turn(pose, -2.43)  # that turn would sweep into it
+
+
+def test_a_reversal_costs_a_wait():
+    """Driving straight back into the cell a robot came from: it stops and turns there first.
+
+    A plan that reversed in one step ran ahead of the robot (which turns in place for it), and
+    the robots timed after it waited.
+    """
+    from baselines.fleet.space_time import (
+        ReservationTable,
+        distances_to,
+        neighbour_table_4,
+        space_time_astar,
+    )
+
+    corridor = parse_ascii("#######\n#.....#\n#######").grid
+    planner = PrioritizedPlanner(corridor, window=10)
+    plans = planner.plan({0: FleetTask((2, 1), (1, 1), committed=((3, 1),))})
+    assert plans[0] == [(2, 1), (3, 1), (3, 1), (2, 1), (1, 1)]  # the wait before going back
+    w = corridor.width
+    table = neighbour_table_4(corridor)
+    start, goal = 1 * w + 3, 1 * w + 1
+    dist = distances_to(table, goal)
+    res = ReservationTable()
+    assert space_time_astar(table, dist, res, 0, start, goal, 0, 10) == [start, start - 1, goal]
+    back = space_time_astar(table, dist, res, 0, start, goal, 0, 10, previous=start - 1)
+    assert back == [start, start, start - 1, goal]  # it came from the goal's side

@@ -235,7 +235,15 @@ class PrioritizedPlanner:
         ok = True
         try:
             tail = space_time_astar(
-                self._rows, self._distance_list(goal), res, r, head[-1], goal, t_free, self.window
+                self._rows,
+                self._distance_list(goal),
+                res,
+                r,
+                head[-1],
+                goal,
+                t_free,
+                self.window,
+                previous=head[-2] if len(head) > 1 else -1,
             )
             path = head + tail[1:]
             park = path[-1] == goal and len(path) <= self.window + 1

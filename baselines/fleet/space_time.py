@@ -117,6 +117,7 @@ def space_time_astar(
     t0: int,
     window: int,
     max_expansions: int = 200_000,
+    previous: int = -1,
 ) -> list[int]:
     """The shortest conflict-free plan from ``start`` at step ``t0`` towards ``goal``.
 
@@ -136,6 +137,11 @@ def space_time_astar(
         t0: the start step.
         window: steps with conflict checks (>= 1).
         max_expansions: search budget before :class:`PlanningError`.
+        previous: the cell the robot drove into ``start`` from (-1: none), for the
+            reversal rule.
+
+    A move straight back into the cell the robot came from (a reversal) is taken only after a
+    wait: physically the robot stops and turns in place there, so a reversal costs two steps.
 
     Returns:
         The cells, one per step from ``t0`` (the first is ``start``).
@@ -164,8 +170,10 @@ def space_time_astar(
             return _unwind(parent, (c, t)) + _descend(rows, dist, c)
         if t >= horizon:
             continue  # no progress along this branch within the window
+        came = parent[(c, t)]
+        back = previous if came is None else came[0]  # a reversal goes there (after a wait)
         for n in rows[c]:
-            if n < 0 or dist[n] < 0 or (n, t + 1) in parent:
+            if n < 0 or dist[n] < 0 or (n, t + 1) in parent or (n == back and n != c):
                 continue
             if not reservations.can_move(robot, c, n, t):
                 continue
@@ -247,11 +255,15 @@ def pair_astar(
             return _unwind_pair(parent, state)
         if t >= horizon:
             continue  # the pair must be resolved within the window
+        came = parent[state]
+        back_a, back_b = (-1, -1) if came is None else (came[0], came[1])  # reversals: after a wait
         for na in rows[a]:
             if na < 0 or da[na] < 0 or not reservations.can_move(ra, a, na, t):
                 continue
+            if na == back_a != a:
+                continue
             for nb in rows[b]:
-                if nb < 0 or db[nb] < 0 or (na, nb, t + 1) in parent:
+                if nb < 0 or db[nb] < 0 or (na, nb, t + 1) in parent or nb == back_b != b:
                     continue
                 if na == nb or (na == b and nb == a) or (na == b != a) or (nb == a != b):
                     continue  # vertex, swap, or one following the other

@@ -64,7 +64,10 @@ def plan_fleet_reference(
         dist = _distances(free, goal)
         head = heads[r]
         t_free = len(head) - 1  # the step at which the committed cells are driven
-        tail = _search(grid.width, free, dist, at, moves, parked, r, head[-1], goal, t_free, window)
+        back = head[-2] if len(head) > 1 else None
+        tail = _search(
+            grid.width, free, dist, at, moves, parked, r, head[-1], goal, t_free, window, back
+        )
         path = head + [head[-1]] * window if tail is None else head + tail[1:]
         _reserve(at, moves, r, path)
         if path[-1] == goal and len(path) <= window + 1:
@@ -121,8 +124,13 @@ def _search(
     goal: Cell,
     t0: int,
     window: int,
+    previous: Cell | None = None,
 ) -> list[Cell] | None:
-    """Space-time A* from ``start`` at step ``t0``; None if every plan is blocked."""
+    """Space-time A* from ``start`` at step ``t0``; None if every plan is blocked.
+
+    A move back into the cell the robot came from (``previous`` for the start) needs a wait
+    first.
+    """
     if start not in dist:
         return None
     horizon = t0 + window
@@ -138,9 +146,13 @@ def _search(
         if t >= horizon:
             continue
         x, y = cell
+        came = parent[(cell, t)]
+        back = previous if came is None else came[0]
         for n in [(x + dx, y + dy) for dx, dy in MOVES] + [cell]:
             if n not in free or n not in dist or (n, t + 1) in parent:
                 continue
+            if n == back and n != cell:
+                continue  # a reversal: only after a wait
             blocked = any(_holder(at, parked, n, s) not in (None, robot) for s in (t + 1, t, t + 2))
             if blocked or moves.get((n, cell, t), robot) != robot:
                 continue
