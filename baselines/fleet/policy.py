@@ -449,6 +449,10 @@ class FleetPolicy:
         del self.route[1:]
         here = self.route[0][0]
         self.blocked = [k for k in seen if k != here] or self._next_cells(plan, 1)
+        if here in seen and self._sweep_is_clear(pose):
+            # the worker stands in the robot's own cell, in the lane to the next one: the next
+            # plan leaves the cell another way (the robot can turn where it stands)
+            self.blocked += [k for k in self._next_cells(plan, 1) if k not in self.blocked]
         self._blocked_at = self.step
         # the neighbour cell on the side of the cell's centre where the robot stands
         off = np.asarray(pose[:2]) - np.array(self.grid.cell_to_world(here))
@@ -505,7 +509,7 @@ class FleetPolicy:
         if not self._turning:
             self.phase = aligned
             return self._command(0.0, 0.0)
-        if not self._free_to_turn(pose, alpha):
+        if not (self._free_to_turn(pose, alpha) and self._turn_misses_shelves(pose, alpha)):
             if abs(self._spin) < 0.05 and self._creep_is_clear(pose, target):
                 self.phase = "creep"  # the turn is held: creep straight on towards the target
                 return self._command(CREEP_SPEED, 0.0)
@@ -735,6 +739,10 @@ class FleetPolicy:
         The turning circle (the footprint's half diagonal, plus 2 cm) must keep clear of every
         blocked cell of the floor plan and of the other robots' published footprints.
         """
+        return self._circle_misses_shelves(pose) and self._free_to_turn(pose)
+
+    def _circle_misses_shelves(self, pose: NDArray[np.float64]) -> bool:
+        """Whether the turning circle (half diagonal, plus 2 cm) keeps clear of every shelf."""
         reach = math.hypot(self._half_length, self._half_width) + 0.02
         res = self.floor.resolution
         ox, oy = self.floor.origin
@@ -750,7 +758,28 @@ class FleetPolicy:
                 dy = max(oy + iy * res - y, 0.0, y - oy - (iy + 1) * res)
                 if math.hypot(dx, dy) < reach:
                     return False
-        return self._free_to_turn(pose)
+        return True
+
+    def _turn_misses_shelves(self, pose: NDArray[np.float64], alpha: float) -> bool:
+        """Whether a turn in place by ``alpha`` keeps ``TURN_CLEARANCE`` from every shelf.
+
+        A robot stopped off its cell's centre (at the cell's edge, for a worker) and sent
+        another way by the next plan turns where it stands; its circle can then reach a shelf.
+        The footprint is checked at the headings the turn passes, every 0.03 rad.
+        """
+        if self._circle_misses_shelves(pose):
+            return True
+        hl, hw = self._half_length + TURN_CLEARANCE, self._half_width + TURN_CLEARANCE
+        occ = np.asarray(self.floor.occupied, dtype=bool)
+        res, (ox, oy) = self.floor.resolution, self.floor.origin
+        for h in pose[2] + np.linspace(0.0, alpha, max(2, int(abs(alpha) / 0.03) + 2)):
+            pts = _outline((float(pose[0]), float(pose[1]), float(h)), hl, hw)
+            ix = np.floor((pts[:, 0] - ox) / res).astype(np.int64)
+            iy = np.floor((pts[:, 1] - oy) / res).astype(np.int64)
+            inside = (ix >= 0) & (iy >= 0) & (ix < occ.shape[1]) & (iy < occ.shape[0])
+            if not inside.all() or occ[iy, ix].any():
+                return False
+        return True
 
     def _free_to_turn(self, pose: NDArray[np.float64], alpha: float | None = None) -> bool:
         """Whether a turn in place keeps clear of every other robot's published footprint.
