@@ -418,3 +418,40 @@ def test_a_reversal_costs_a_wait():
     assert space_time_astar(table, dist, res, 0, start, goal, 0, 10) == [start, start - 1, goal]
     back = space_time_astar(table, dist, res, 0, start, goal, 0, 10, previous=start - 1)
     assert back == [start, start, start - 1, goal]  # it came from the goal's side
+
+
+def _one_robot(start, goal):
+    """One fleet robot on the open 10 x 10 m floor (its edge is the wall), after one step."""
+    import acodwa_env
+    from baselines.registry import make_policy
+
+    env = acodwa_env.parallel_env(
+        "small_open", n_robots=1, fleet_channel=True, max_cycles=20,
+        tasks={"starts": [start], "goals": [goal]},
+    )  # fmt: skip
+    obs, _ = env.reset(seed=0)
+    pol = make_policy("fleet_prioritized")
+    pol.reset(env.unwrapped.episode_context("robot_0"), seed=0)
+    pol.act(obs["robot_0"])
+    return pol
+
+
+def test_a_turn_in_place_off_the_centre_keeps_clear_of_the_shelves():
+    pol = _one_robot((2.5, 5.5, 0.0), (8.5, 5.5))
+    edge = np.array([1.0, 0.4, 0.0])  # stopped on a cell's edge, 0.4 m from the wall
+    assert not pol._turn_misses_shelves(edge, math.pi / 2)  # a corner would sweep the wall
+    assert pol._turn_misses_shelves(edge, 0.1)  # a small turn keeps clear of it
+    assert pol._turn_misses_shelves(np.array([0.5, 0.5, 0.0]), math.pi)  # on a centre: any turn
+
+
+def test_a_worker_in_the_robots_own_cell_blocks_the_lane_to_its_next_cell():
+    """The worker's body in the robot's cell and beside it: the next plan must leave another way.
+
+    Reported were only the cells beside it, and the next plan went on into the worker's lane.
+    """
+    pol = _one_robot((2.5, 5.5, 0.0), (8.5, 5.5))
+    plan = pol.server.plans[pol.robot]
+    here, ahead = plan[0], plan[1]
+    pol._standoff(np.array([2.5, 5.5, 0.0]), [here, (2, 6)], plan)
+    assert set(pol.blocked) == {(2, 6), ahead}
+    assert pol.backoffs == 0  # on its cell's centre it does not back off: it turns there
