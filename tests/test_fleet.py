@@ -455,3 +455,8 @@ def test_a_worker_in_the_robots_own_cell_blocks_the_lane_to_its_next_cell():
     pol._standoff(np.array([2.5, 5.5, 0.0]), [here, (2, 6)], plan)
     assert set(pol.blocked) == {(2, 6), ahead}
     assert pol.backoffs == 0  # on its cell's centre it does not back off: it turns there
+    # the worker's body within the turning circle: turning would sweep it, so the lane stays
+    beside = np.argmin(np.abs(np.arctan2(pol._sin, pol._cos) - math.pi / 2))  # the left ray
+    pol._lidar[beside] = 0.3
+    pol._standoff(np.array([2.5, 5.5, 0.0]), [here, (2, 6)], plan)
+    assert pol.blocked == [(2, 6)]

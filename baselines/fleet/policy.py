@@ -449,9 +449,11 @@ class FleetPolicy:
         del self.route[1:]
         here = self.route[0][0]
         self.blocked = [k for k in seen if k != here] or self._next_cells(plan, 1)
-        if here in seen and self._sweep_is_clear(pose):
-            # the worker stands in the robot's own cell, in the lane to the next one: the next
-            # plan leaves the cell another way (the robot can turn where it stands)
+        reach = math.hypot(self._half_length, self._half_width) + 0.05
+        if here in seen and self._sweep_is_clear(pose) and not self._worker_within(pose, reach):
+            # the worker stands in the robot's own cell, in the lane to the next one, and out of
+            # the turning circle: the next plan leaves the cell another way (the robot can turn
+            # where it stands)
             self.blocked += [k for k in self._next_cells(plan, 1) if k not in self.blocked]
         self._blocked_at = self.step
         # the neighbour cell on the side of the cell's centre where the robot stands
@@ -740,6 +742,37 @@ class FleetPolicy:
         blocked cell of the floor plan and of the other robots' published footprints.
         """
         return self._circle_misses_shelves(pose) and self._free_to_turn(pose)
+
+    def _worker_within(self, pose: NDArray[np.float64], radius: float) -> bool:
+        """Whether the lidar sees a worker or a cart within ``radius`` of the centre.
+
+        A hit counts where the point 2 cm beyond it is free on the floor plan (not a shelf) and
+        more than 5 cm from every other robot's published footprint (not a robot).
+        """
+        near = np.flatnonzero(self._lidar < radius)
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        hl, hw = self._half_length, self._half_width
+        robots = [
+            tuple(float(v) for v in m["pose"])
+            for agent, m in self.channel.read().items()
+            if agent != self.context.agent and "pose" in m
+        ]
+        for i in near:
+            r = float(self._lidar[i]) + 0.02
+            hx = pose[0] + r * (c * self._cos[i] - s * self._sin[i])
+            hy = pose[1] + r * (s * self._cos[i] + c * self._sin[i])
+            if not self.floor.is_free(self.floor.world_to_cell(float(hx), float(hy))):
+                continue  # a shelf
+            gaps = [
+                rectangle_point_distance(
+                    np.array([o[0]]), np.array([o[1]]), np.array([o[2]]),
+                    np.array([[hx, hy]]), hl, hw,
+                )[0]
+                for o in robots
+            ]  # fmt: skip
+            if min(gaps, default=1.0) > 0.05:
+                return True
+        return False
 
     def _circle_misses_shelves(self, pose: NDArray[np.float64]) -> bool:
         """Whether the turning circle (half diagonal, plus 2 cm) keeps clear of every shelf."""
