@@ -794,7 +794,7 @@ class FleetPolicy:
         return True
 
     def _turn_misses_shelves(self, pose: NDArray[np.float64], alpha: float) -> bool:
-        """Whether a turn in place by ``alpha`` keeps ``TURN_CLEARANCE`` from every shelf.
+        """Whether a turn in place by ``alpha`` keeps ``SHELF_CLEARANCE`` from every shelf.
 
         A robot stopped off its cell's centre (at the cell's edge, for a worker) and sent
         another way by the next plan turns where it stands; its circle can then reach a shelf.
@@ -802,7 +802,7 @@ class FleetPolicy:
         """
         if self._circle_misses_shelves(pose):
             return True
-        hl, hw = self._half_length + TURN_CLEARANCE, self._half_width + TURN_CLEARANCE
+        hl, hw = self._half_length + SHELF_CLEARANCE, self._half_width + SHELF_CLEARANCE
         occ = np.asarray(self.floor.occupied, dtype=bool)
         res, (ox, oy) = self.floor.resolution, self.floor.origin
         for h in pose[2] + np.linspace(0.0, alpha, max(2, int(abs(alpha) / 0.03) + 2)):
@@ -881,6 +881,9 @@ class FleetPolicy:
 
 #: The least gap a turn in place keeps to another robot's published footprint, m.
 TURN_CLEARANCE = 0.02
+#: The least gap a turn in place keeps to a shelf, m (a turn in place about the centre moves it
+#: by millimetres; 2 cm held robots at shelf-lined cells that turned there clear of the shelf).
+SHELF_CLEARANCE = 0.005
 #: Speed (m/s) and look-ahead (m) of a robot that creeps on while its turn is held.
 CREEP_SPEED, CREEP_LOOK = 0.2, 0.15
 
