@@ -542,8 +542,8 @@ class FleetPolicy:
         if float(d[0] * c + d[1] * s) < 0.05:
             return False
         hl, hw = self._half_length, self._half_width
-        others = [
-            tuple(float(v) for v in m["pose"])
+        others: list[tuple[float, float, float]] = [
+            (float(m["pose"][0]), float(m["pose"][1]), float(m["pose"][2]))
             for agent, m in self.channel.read().items()
             if agent != self.context.agent
             and "pose" in m
