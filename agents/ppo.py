@@ -34,11 +34,13 @@ from numpy.typing import NDArray
 import acodwa_env
 from acodwa_env.config import EnvConfig
 from acodwa_env.env.observations import ObservationFlattener
-from acodwa_env.errors import CheckpointError
+from acodwa_env.errors import CheckpointError, ConfigError
+from acodwa_env.kinematics import decode_action, encode_action
 from acodwa_env.policy import EpisodeContext
 from agents.path_following import PathFollower, n_features
-from agents.residual import TrackerBase, combine
+from agents.residual import StallHandover, TrackerBase, combine, make_shield
 from agents.weights_env import WeightedNavigation
+from baselines.local_controllers.scan import process_scan
 
 #: Version of the flat observation layout (see acodwa_env.env.observations). Checked on load.
 FLAT_LAYOUT = "lidar/range,goal/diag,v/v_max,w/w_max,cos,sin,x,y"
@@ -334,6 +336,12 @@ class ACOPPOPolicy(PPOPolicy):
         deterministic: mean action (default) or sample.
         device: torch device.
         model: an in-memory model instead of a checkpoint.
+        shield: planner config whose DWA tests (eq 15, dynamic TTC) filter the executed command
+            (:class:`~baselines.local_controllers.shield.CommandShield`, ``docs/rl.md``); None:
+            the actor's command is executed as it is.
+        handover: seconds the robot may stand while the residual base would drive before the
+            base drives alone for a second (:class:`~agents.residual.StallHandover`); None: off.
+            Needs a residual checkpoint.
 
     Raises:
         CheckpointError: a checkpoint without path settings, or whose K or input size differs.
@@ -352,6 +360,8 @@ class ACOPPOPolicy(PPOPolicy):
         deterministic: bool = True,
         device: str = "cpu",
         model: Any = None,
+        shield: str | None = None,
+        handover: float | None = None,
     ) -> None:
         super().__init__(checkpoint, deterministic=deterministic, device=device, model=model)
         path = self.meta.get("path")
@@ -384,6 +394,13 @@ class ACOPPOPolicy(PPOPolicy):
             cache=cache,
         )
         self.base = TrackerBase(str(path.get("base_planner", "aco"))) if residual else None
+        self.shield = None if shield is None else make_shield(shield)
+        if handover is not None and self.base is None:
+            raise ConfigError(
+                f"handover={handover} needs a residual aco_ppo checkpoint ({self.source} has "
+                "path.residual false): drop handover or use a residual checkpoint"
+            )
+        self.handover = None if handover is None else StallHandover(float(handover))
 
     def reset(self, context: EpisodeContext, *, seed: int | None = None) -> None:
         """Checks the context, then plans the first path."""
@@ -391,6 +408,12 @@ class ACOPPOPolicy(PPOPolicy):
         self.follower.reset(context, seed=seed)
         if self.base is not None:
             self.base.reset(context)
+        if self.shield is not None:
+            self.shield.reset(context)
+        if self.handover is not None:
+            self.handover.reset(context.dt)
+        self._limits = context.robot.limits
+        self._context = context
 
     def act(self, observation: Mapping[str, NDArray[np.float32]]) -> NDArray[np.float32]:
         """Replans if needed, then returns the actor's action on observation + path features."""
@@ -401,14 +424,47 @@ class ACOPPOPolicy(PPOPolicy):
         if self.base is not None:
             extra = np.concatenate([extra, self.base.command(observation, self.follower)])
         obs = np.concatenate([self._observation(observation), extra]).astype(np.float32)
-        action = np.clip(np.asarray(predict(self.model, obs, self.deterministic)), -1.0, 1.0)
+        action = np.asarray(predict(self.model, obs, self.deterministic))
         if self.base is not None:
-            return combine(self.base.last, action)
-        return action.astype(np.float32)
+            out = combine(self.base.last, action)
+            if self.handover is not None:
+                lim = self._limits
+                base_v = decode_action(self.base.last, lim)[0]
+                measured = float(observation["velocity"][0])
+                if self.handover.to_base(measured, base_v, decode_action(out, lim)[0]):
+                    out = self.base.last.copy()
+        else:
+            out = np.clip(action, -1.0, 1.0).astype(np.float32)
+        if self.shield is None:
+            return out
+        return self._shielded(observation, out)
+
+    def _shielded(
+        self, observation: Mapping[str, NDArray[np.float32]], action: NDArray[np.float32]
+    ) -> NDArray[np.float32]:
+        """The action after the command shield (``shield``)."""
+        assert self.shield is not None
+        lim = self._limits
+        pose = np.asarray(observation["pose"], dtype=np.float64)
+        scan = self.base.scan if self.base is not None else None
+        if scan is None:
+            ctx = self._context
+            scan = process_scan(
+                observation["lidar"], ctx.ray_angles, pose, ctx.lidar.range, self.follower.field
+            )
+        v, w = decode_action(action, lim)
+        v, w = self.shield.filter(pose.tolist(), v, w, scan)
+        return encode_action(v, w, lim)
 
     def stats(self) -> dict[str, Any]:
-        """The global layer's plan counts."""
-        return self.follower.stats()
+        """The global layer's plan counts (and the shield's, when it is on)."""
+        out = self.follower.stats()
+        if self.shield is not None:
+            st = self.shield.stats
+            out |= {"shield_slowed": st.slowed, "shield_stopped": st.stopped}
+        if self.handover is not None:
+            out |= {"handovers": self.handover.count}
+        return out
 
     def overlay(self) -> dict[str, list[Any]]:
         """The planned path."""

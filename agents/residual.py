@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,7 +29,9 @@ from acodwa_env.errors import ConfigError
 from acodwa_env.kinematics import encode_action
 from acodwa_env.policy import EpisodeContext
 from agents.path_following import PathFollower
-from baselines.local_controllers.scan import process_scan
+from baselines.local_controllers.dwa import DynamicWindowController
+from baselines.local_controllers.scan import Scan, process_scan
+from baselines.local_controllers.shield import CommandShield
 from baselines.local_controllers.tracker import PurePursuitTracker
 from baselines.navigation_policy import speed_cap
 from baselines.registry import load_planner_config
@@ -63,12 +64,14 @@ class TrackerBase:
         self.corner_speed, self.corner_margin = nav.corner_speed, nav.corner_margin
         self.context: EpisodeContext | None = None
         self.last = np.zeros(N_BASE_FEATURES, dtype=np.float32)
+        self.scan: Scan | None = None
 
     def reset(self, context: EpisodeContext) -> None:
         """Takes the robot model of a new episode."""
         self.context = context
         self.tracker.reset(context)
         self.last = np.zeros(N_BASE_FEATURES, dtype=np.float32)
+        self.scan = None
 
     def command(
         self, observation: Mapping[str, NDArray[np.float32]], follower: PathFollower
@@ -82,6 +85,7 @@ class TrackerBase:
         scan = process_scan(
             observation["lidar"], ctx.ray_angles, pose, ctx.lidar.range, follower.field
         )
+        self.scan = scan
         target, final = follower.point_ahead(self.lookahead)
         ahead = follower.path_ahead(self.local_path_length)
         lim = ctx.robot.limits
@@ -100,12 +104,79 @@ class TrackerBase:
         self.last = encode_action(d.v, d.w, lim)
         return self.last
 
-    def stats(self) -> dict[str, Any]:
-        """Whether the tracker is blocked now (its TTC stop)."""
-        return {"base_blocked": bool(self.tracker.blocked)}
-
 
 def combine(base: NDArray[np.floating], action: NDArray[np.floating]) -> NDArray[np.float32]:
     """The executed normalised action: ``clip(base + action, -1, 1)`` (module docstring)."""
     out = np.asarray(base, dtype=np.float32) + np.asarray(action, dtype=np.float32)
     return np.clip(out, -1.0, 1.0).astype(np.float32)
+
+
+def make_shield(planner: str = "aco_dwa") -> CommandShield:
+    """A :class:`CommandShield` with the DWA of a planner config (its eq 15 and TTC settings).
+
+    Raises:
+        ConfigError: a planner config whose local controller is not the DWA.
+    """
+    cfg = load_planner_config(planner)
+    if cfg.local_controller is None or cfg.local_controller.name != "dwa":
+        raise ConfigError(
+            f"shield planner {planner!r} has no dwa local controller; "
+            "use a config with local_controller.name: dwa (aco_dwa)"
+        )
+    return CommandShield(DynamicWindowController(**cfg.local_controller.params))
+
+
+class StallHandover:
+    """Hands the wheel to the base when the correction holds the robot still while it would drive.
+
+    A learned correction can cancel the tracker's command for good in a situation it was not
+    trained on (a goal in a corner, 0.5 m from two walls: the robot stands 2 cm outside the
+    arrival radius). When the robot has stood (measured |u| below ``still_speed``, commanded
+    |u| too) for ``hold`` seconds while the base commands at least ``base_speed``, the base's
+    command is executed for ``drive`` seconds (through the shield, when there is one). This is
+    the learner's stall recovery, as the scripted stacks have theirs (``docs/rl.md``).
+
+    Args:
+        hold: seconds of standing still before the handover, s.
+        drive: seconds the base then drives, s.
+        still_speed: speed under which the robot counts as standing, m/s.
+        base_speed: the base's commanded speed from which it counts as wanting to drive, m/s.
+
+    Raises:
+        ConfigError: a non-positive time or a negative speed.
+    """
+
+    def __init__(
+        self, hold: float = 2.0, drive: float = 1.0, still_speed: float = 0.05,
+        base_speed: float = 0.1,
+    ) -> None:  # fmt: skip
+        if hold <= 0 or drive <= 0 or still_speed < 0 or base_speed < 0:
+            raise ConfigError(
+                f"stall handover hold={hold}, drive={drive} must be > 0 and still_speed="
+                f"{still_speed}, base_speed={base_speed} >= 0 (e.g. hold 2.0, drive 1.0)"
+            )
+        self.hold, self.drive = float(hold), float(drive)
+        self.still_speed, self.base_speed = float(still_speed), float(base_speed)
+        self.dt = 0.1
+        self.held = 0.0
+        self.left = 0.0
+        self.count = 0
+
+    def reset(self, dt: float) -> None:
+        """Starts an episode with control period ``dt``."""
+        self.dt = float(dt)
+        self.held = self.left = 0.0
+        self.count = 0
+
+    def to_base(self, measured_v: float, base_v: float, command_v: float) -> bool:
+        """Whether this step executes the base's command instead of the combined one."""
+        if self.left > 0.0:
+            self.left -= self.dt
+            return True
+        standing = abs(measured_v) < self.still_speed and abs(command_v) < self.still_speed
+        self.held = self.held + self.dt if standing and base_v >= self.base_speed else 0.0
+        if self.held >= self.hold - 1e-9:
+            self.held, self.left = 0.0, self.drive - self.dt
+            self.count += 1
+            return True
+        return False

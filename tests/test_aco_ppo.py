@@ -321,3 +321,18 @@ def test_residual_checkpoint_acts_as_base_plus_actor(tmp_path, monkeypatch):
     bad = _with_metadata(ckpt, tmp_path / "bad.zip", lambda m: m["path"].update(residual=False))
     with pytest.raises(CheckpointError, match="obs_dim"):
         ACOPPOPolicy(checkpoint=bad, planner_overrides=FAST)
+
+
+def test_handover_needs_a_residual_checkpoint_and_the_shield_filters(tiny_run):
+    ckpt = tiny_run / "final_model.zip"
+    with pytest.raises(ConfigError, match=r"handover=2\.0 needs a residual"):
+        ACOPPOPolicy(checkpoint=ckpt, planner_overrides=FAST, handover=2.0)
+    pol = ACOPPOPolicy(checkpoint=ckpt, planner_overrides=FAST, shield="aco_dwa")
+    env, obs = _context(seed=4)
+    pol.reset(env.episode_context("robot_0"), seed=0)
+    for _ in range(5):
+        a = pol.act(obs["robot_0"])
+        assert a.shape == (2,) and np.all(np.abs(a) <= 1)
+        obs, *_ = env.step({ag: a if ag == "robot_0" else np.zeros(2, np.float32) for ag in obs})
+    assert pol.stats()["shield_slowed"] + pol.stats()["shield_stopped"] <= 5
+    assert pol.shield is not None and pol.shield.stats.decisions == 5

@@ -349,6 +349,20 @@ class DynamicWindowController:
             ok &= (turn <= phi_free + 1e-9) | ~hit
         return ok
 
+    def safe(
+        self, pose: Sequence[float], v: NDArray[np.float64], w: NDArray[np.float64], scan: Scan
+    ) -> NDArray[np.bool_]:
+        """Which of the commands (v, ω) pass eq (15) and the ``dynamic_ttc`` rule (if set).
+
+        The tests of U_a without the critics, for a command that another controller chose
+        (:class:`~baselines.local_controllers.shield.CommandShield`).
+        """
+        r = self.evaluate(pose, v, w, scan)
+        ok = self.admissible(r)
+        if self.dynamic_ttc is not None and r.t_hit_dynamic is not None:
+            ok &= self._dynamic_safe(pose, r, scan)
+        return np.asarray(ok, dtype=bool)
+
     def _stop_sample(self, r: Rollouts) -> NDArray[np.int64]:
         """Per candidate, the first rollout sample at or past its braking stop (eq 15 reach)."""
         u = np.abs(r.v)
