@@ -383,3 +383,21 @@ def test_random_starts_that_overlap_are_drawn_again() -> None:
         acodwa_env.parallel_env(layout="small_warehouse_12x12", n_robots=1, tasks=tasks).reset(
             seed=0
         )
+
+
+def test_random_starts_that_touch_are_drawn_again() -> None:
+    """A random start within the physics' 1 cm slop of another robot counted contact events
+    before any action (tuning layout 15, 16 robots, 3 workers, seed 2: 3.9 mm deep, 2 robot
+    events at step 0). Random starts are now drawn until no footprint touches anything."""
+    import acodwa_env
+
+    env = acodwa_env.parallel_env(
+        layout="generated:15", n_robots=16, max_cycles=5, obstacles={"n_workers": 3},
+        tasks={"min_distance": 10.0},
+    )  # fmt: skip
+    env.reset(seed=2)
+    world = env.unwrapped.world
+    poses, _ = world.state()
+    assert world.clearance(poses, world.bodies(poses), np.ones(16, bool)).min() >= 0.0
+    _, _, _, _, infos = env.step({a: np.zeros(2, np.float32) for a in env.agents})
+    assert sum(i["collisions_robot"] + i["collisions_static"] for i in infos.values()) == 0

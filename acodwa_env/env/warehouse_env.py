@@ -28,6 +28,8 @@ from acodwa_env.sim.world import World
 
 #: random start draws before an episode whose starts keep overlapping is refused
 START_DRAWS = 50
+#: overlap of a given start's footprint (m) accepted as within the physics' collision slop
+GIVEN_START_OVERLAP = 0.01
 
 
 def goal_progress(
@@ -271,10 +273,12 @@ class WarehouseEnv(ParallelEnv):
         self._noise_rng = np.random.default_rng(noise_ss)
         cfg = self.config
         sampler = TaskSampler(self.layout, cfg, self._task_rng, self._reach_cache)
-        # random starts (cells and headings) are drawn again while a footprint overlaps a shelf,
-        # a wall or another robot (on floor plans with cells smaller than the robot); given
-        # starts are the user's, and an overlap there is an error
+        # random starts (cells and headings) are drawn again while a footprint touches a shelf,
+        # a wall or another robot (on floor plans with cells smaller than the robot: a touch
+        # would count a contact event before any action); given starts are the user's, and an
+        # overlap deeper than the physics' slop there is an error
         drawn = cfg.tasks.starts is None and cfg.tasks.scenario is None
+        allowed = 0.0 if drawn else GIVEN_START_OVERLAP
         for attempt in range(1, START_DRAWS + 1):
             starts, goals, start_cells = sampler.starts_and_goals()
             ob = cfg.obstacles
@@ -284,7 +288,7 @@ class WarehouseEnv(ParallelEnv):
             )
             poses0, _ = world.state()
             overlap = world.clearance(poses0, world.bodies(poses0), np.ones(cfg.n_robots, bool))
-            bad = np.flatnonzero(overlap < -0.01)
+            bad = np.flatnonzero(overlap < -allowed)
             if not len(bad):
                 break
             if drawn and attempt < START_DRAWS:
