@@ -8,9 +8,9 @@
 #   L* 13-183 m, median ~90 m), T_max 200 s;
 # - <map>_fleet4: 4 robots in handling mode with 2 walking workers for 60 s (a task spans up
 #   to ~150 m of aisle here, so 30 s as on the paper site would complete none).
-# Policies: the paper's planner and its baselines; aco_dwa_fixed, random and ppo_dwa are left
-# out to keep the suite within its 20-minute budget (a planner plans for 2-6 s on these
-# 10,000-cell grids). The timed run is in docs/evaluation.md (Suites).
+# Policies: the paper's planner, its baselines and the three learners; aco_dwa_fixed and random
+# are left out for time (a planner plans for 2-6 s on these 10,000-cell grids). The timed run is
+# in docs/evaluation.md (Suites).
 name: generalization
 scenarios:
   wh1_single:
@@ -48,12 +48,19 @@ scenarios:
     overrides: {layout: "generated:1007", n_robots: 4, tasks.mode: handling,
                 obstacles.n_workers: 2, max_cycles: 400}
     seeds: {count: 5, base: 1000}
-# aco_ppo: the PPO local controller on its ACO path, and ppo, its goal-only ablation, both
-# trained on the paper site only (these maps are unseen; ppo's pose and goal features are
-# normalised by the paper site's extent, and it warns so). ppo_dwa is left to the paper suite:
-# its DWA doubles aco_dwa's time, over this suite's 20-minute budget (docs/evaluation.md, Suites).
+# The learners, all trained on the paper site only (these maps are unseen; the pose and goal
+# features of ppo and ppo_dwa are normalised by the paper site's extent, and they warn so):
+# ppo_dwa, the learned DWA weights; aco_ppo, the PPO local controller on its ACO path; ppo, its
+# goal-only ablation.
 policies:
-  [aco_dwa, aco, ga, dwa, astar_dwa, aco_ppo, {spec: "ppo:agents/checkpoints/ppo_paper.zip", label: ppo}]
+  - aco_dwa
+  - aco
+  - ga
+  - dwa
+  - astar_dwa
+  - {spec: "agents.ppo:PPODWAPolicy", label: ppo_dwa, params: {checkpoint: agents/checkpoints/ppo_dwa.zip}}
+  - aco_ppo
+  - {spec: "ppo:agents/checkpoints/ppo_paper.zip", label: ppo}
 seeds: {count: 10, base: 1000}
 baseline: aco_dwa
 output: results/generalization
