@@ -34,6 +34,9 @@ from baselines.fleet.prioritized import BLOCKED, FleetTask, PrioritizedPlanner, 
 from baselines.fleet.route import route_shape
 from baselines.local_controllers.critics import rectangle_point_distance
 
+#: Poses (x, y, heading) of robots as published on the fleet channel.
+Poses = list[tuple[float, float, float]]
+
 
 class FleetServer:
     """Replans the fleet from the channel's messages and answers dependency questions.
@@ -542,13 +545,7 @@ class FleetPolicy:
         if float(d[0] * c + d[1] * s) < 0.05:
             return False
         hl, hw = self._half_length, self._half_width
-        others: list[tuple[float, float, float]] = [
-            (float(m["pose"][0]), float(m["pose"][1]), float(m["pose"][2]))
-            for agent, m in self.channel.read().items()
-            if agent != self.context.agent
-            and "pose" in m
-            and math.hypot(m["pose"][0] - pose[0], m["pose"][1] - pose[1]) < 2.0
-        ]
+        others = self._robot_poses(pose, within=2.0)
         taken = {
             tuple(k)
             for agent, m in self.channel.read().items()
@@ -562,14 +559,10 @@ class FleetPolicy:
         lane = (x > 0) & (x < hl + CREEP_LOOK + 0.1) & (np.abs(y) < hw + TURN_CLEARANCE)
         for i in np.flatnonzero(lane):
             hx, hy = pose[0] + x[i] * c - y[i] * s, pose[1] + x[i] * s + y[i] * c
-            near = [
-                rectangle_point_distance(
-                    np.array([o[0]]), np.array([o[1]]), np.array([o[2]]),
-                    np.array([[hx, hy]]), hl, hw,
-                )[0]
-                for o in others
-            ]  # fmt: skip
-            if self.floor.is_free(self.floor.world_to_cell(hx, hy)) and min(near, default=1) > 0.03:
+            if (
+                self.floor.is_free(self.floor.world_to_cell(hx, hy))
+                and self._robot_gap(others, hx, hy) > 0.03
+            ):
                 return False  # a worker or a cart
         u = np.linspace(0.0, CREEP_LOOK, 4)
         xs, ys = pose[0] + u * c, pose[1] + u * s
@@ -751,28 +744,43 @@ class FleetPolicy:
         """
         near = np.flatnonzero(self._lidar < radius)
         c, s = math.cos(pose[2]), math.sin(pose[2])
-        hl, hw = self._half_length, self._half_width
-        robots = [
-            tuple(float(v) for v in m["pose"])
-            for agent, m in self.channel.read().items()
-            if agent != self.context.agent and "pose" in m
-        ]
+        robots = self._robot_poses()
         for i in near:
             r = float(self._lidar[i]) + 0.02
             hx = pose[0] + r * (c * self._cos[i] - s * self._sin[i])
             hy = pose[1] + r * (s * self._cos[i] + c * self._sin[i])
             if not self.floor.is_free(self.floor.world_to_cell(float(hx), float(hy))):
                 continue  # a shelf
-            gaps = [
-                rectangle_point_distance(
-                    np.array([o[0]]), np.array([o[1]]), np.array([o[2]]),
-                    np.array([[hx, hy]]), hl, hw,
-                )[0]
-                for o in robots
-            ]  # fmt: skip
-            if min(gaps, default=1.0) > 0.05:
+            if self._robot_gap(robots, hx, hy) > 0.05:
                 return True
         return False
+
+    def _robot_poses(self, near: NDArray[np.float64] | None = None, within: float = 2.0) -> Poses:
+        """The other robots' published poses (x, y, heading), those within ``within`` of ``near``.
+
+        Without ``near``, all of them.
+        """
+        out: Poses = []
+        for agent, m in self.channel.read().items():
+            if agent == self.context.agent or "pose" not in m:
+                continue
+            x, y, th = (float(v) for v in m["pose"])
+            if near is None or math.hypot(x - near[0], y - near[1]) < within:
+                out.append((x, y, th))
+        return out
+
+    def _robot_gap(self, robots: Poses, x: float, y: float) -> float:
+        """The distance from the point (x, y) to the nearest footprint at ``robots``, m.
+
+        Infinite without robots; negative inside a footprint.
+        """
+        if not robots:
+            return math.inf
+        at = np.asarray(robots, dtype=np.float64)
+        gaps = rectangle_point_distance(
+            at[:, 0], at[:, 1], at[:, 2], np.array([[x, y]]), self._half_length, self._half_width
+        )
+        return float(gaps.min())
 
     def _circle_misses_shelves(self, pose: NDArray[np.float64]) -> bool:
         """Whether the turning circle (half diagonal, plus 2 cm) keeps clear of every shelf."""
