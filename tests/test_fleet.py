@@ -460,3 +460,57 @@ def test_a_worker_in_the_robots_own_cell_blocks_the_lane_to_its_next_cell():
     pol._lidar[beside] = 0.3
     pol._standoff(np.array([2.5, 5.5, 0.0]), [here, (2, 6)], plan)
     assert pol.blocked == [(2, 6)]
+
+
+def test_robots_placed_diagonally_close_manoeuvre_out_of_each_others_way():
+    """Placed 0.7 m apart diagonally in one block, both about east-west (a generated warehouse).
+
+    The first one's plan leaves towards its side; its turn sweeps into the other whichever way
+    it turns, and it cannot creep (its next cell is not ahead); the other's plan runs through
+    its cell. Before the manoeuvre neither moved for the whole episode.
+    """
+    pols, events, reached = _placed_pair(
+        "generated:13", [(2.25, 27.25, -0.129), (2.75, 27.75, 2.907)], [(7.75, 4.25), (0.75, 3.75)],
+        steps=600,
+    )  # fmt: skip
+    assert events == 0
+    assert reached == {"robot_0": 1, "robot_1": 1}
+    assert pols["robot_0"].manoeuvres >= 1
+    assert max(p.longest_wait for p in pols.values()) < 200  # 20 s
+
+
+def test_a_robot_beside_a_waiting_worker_manoeuvres_past_it():
+    """A worker stands against the robot's side, in its lane, and waits for the robot ahead of it.
+
+    The robot stands on its cell's centre (too close to back off) and the worker inside its
+    turning circle (so the lane is not reported blocked): before the manoeuvre the robot stood
+    in ``worker_stop`` for the whole episode. It turns away from the worker, drives past it and
+    reaches its goal, without touching it.
+    """
+    import acodwa_env
+    from baselines.registry import make_policy
+
+    env = acodwa_env.parallel_env(
+        "small_open", n_robots=1, fleet_channel=True, max_cycles=400,
+        obstacles={"n_workers": 1, "worker_speed": 0.8},
+        tasks={"starts": [(2.5, 5.5, 0.0)], "goals": [(8.5, 5.5)]},
+    )  # fmt: skip
+    obs, _ = env.reset(seed=0)
+    worker = env.unwrapped.world.obstacles[0]
+    worker.body.position = (2.6, 4.99)  # 1 cm from the robot's right side, a little ahead
+    worker.waypoints = [(2.6, 9.5)]  # walking across the robot: it waits while the robot is there
+    pol = make_policy("fleet_prioritized")
+    pol.reset(env.unwrapped.episode_context("robot_0"), seed=0)
+    events, touched, reached = 0, 0, None
+    for step in range(400):
+        if not env.agents:
+            break
+        obs, _, _, _, infos = env.step({"robot_0": pol.act(obs["robot_0"])})
+        info = infos["robot_0"]
+        events += int(info["collisions_robot"]) + int(info["collisions_static"])
+        touched += int(info["collisions_obstacle"])
+        if reached is None and info["tasks_completed"] >= 1:
+            reached = step
+    assert pol.manoeuvres >= 1
+    assert events == 0 and touched == 0
+    assert reached is not None and reached < 300  # 30 s

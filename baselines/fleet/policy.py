@@ -31,7 +31,7 @@ from acodwa_env.kinematics import DriveLimits, encode_action
 from acodwa_env.policy import EpisodeContext
 from baselines.fleet.planning_grid import nearest_free, planning_grid
 from baselines.fleet.prioritized import BLOCKED, FleetTask, PrioritizedPlanner, Priority
-from baselines.fleet.route import route_shape
+from baselines.fleet.route import RouteShape, route_shape
 from baselines.local_controllers.critics import rectangle_point_distance
 
 #: Poses (x, y, heading) of robots as published on the fleet channel.
@@ -290,6 +290,17 @@ class FleetPolicy:
         self._replan_after = -1  # after a back-off: no plan of this version or older is taken
         #: standoffs with a worker in which the robot backed off (turned and drove away)
         self.backoffs = 0
+        #: manoeuvres started: a short turn and straight run that free a turn or a lane held by
+        #: the robot's own body (a neighbour's footprint or a worker beside it)
+        self.manoeuvres = 0
+        #: the manoeuvre under way: its turn's heading, the point its run ends on, the heading
+        #: its last turn faces (towards the held target); and its stage (0, 1, 2)
+        self._manoeuvre: tuple[float, float, float, float] | None = None
+        self._manoeuvre_stage = 0
+        self._manoeuvre_floors = (TURN_CLEARANCE, WORKER_CLEARANCE)
+        self._held_run = 0
+        self._held_target: NDArray[np.float64] | None = None
+        self._held_shape: RouteShape | None = None  # the route driven when held, if any
 
     @property
     def progress(self) -> int:
@@ -324,7 +335,15 @@ class FleetPolicy:
         self._publish()
         speed, self._spin = (float(v) for v in np.asarray(observation["velocity"])[:2])
         self._lidar = np.asarray(observation["lidar"], dtype=np.float64)
+        if self._manoeuvre is not None:
+            step = self._manoeuvre_step(pose)
+            if step is not None:
+                if not refused:
+                    self._wait_run = 0
+                return self._finish("manoeuvre", step)
+        self._held_target = self._held_shape = None
         command = self._follow(pose, speed, plan, observation)
+        self._watch_hold(pose, speed, refused)
         if not refused:
             self._wait_run = 0
         elif self.phase in ("stopped", "turn", "turn_guard"):
@@ -406,10 +425,8 @@ class FleetPolicy:
             toward = np.array(self.grid.cell_to_world(plan[nxt]))
             return self._turn_towards(pose, toward, aligned="stopped")
         look = max(0.35, 0.6 * max(speed, 0.0))  # pure pursuit: a longer look at speed
-        ahead = k
-        while ahead + 1 < len(shape.s) and shape.s[ahead] - shape.s[k] < look:
-            ahead += 1
-        carrot = shape.points[ahead]
+        carrot = _carrot(shape, k, look)
+        self._held_shape = shape
         d = carrot - pose[:2]
         alpha = float(wrap_angle(math.atan2(d[1], d[0]) - pose[2]))
         standing = speed < 0.05 and abs(alpha) > 0.15  # set off aligned
@@ -432,6 +449,7 @@ class FleetPolicy:
         if seen is not None:
             v = 0.0  # something (a worker) stands in the lane just ahead
             self.phase = "worker_stop"
+            self._held_target = carrot
             if self._worker_run >= self.worker_patience and speed < 0.05:
                 self._standoff(pose, seen, plan)
         return self._command(v, float(np.clip(w, -self.limits.w_max, self.limits.w_max)))
@@ -484,6 +502,316 @@ class FleetPolicy:
         self._replan_after = self.server.version  # the plans up to it start from the old cell
         self._publish()
 
+    # ------------------------------------------------------------------ held by its own body
+    def _watch_hold(self, pose: NDArray[np.float64], speed: float, refused: bool) -> None:
+        """Counts the steps the robot's own body holds it; then it looks for a manoeuvre.
+
+        Held: stopped in ``turn_guard`` (its turn would sweep into a neighbour's footprint, and
+        it cannot creep) or in ``worker_stop`` (a worker in its lane), while its next cell is
+        granted (a refused cell is a dependency wait, not a hold). After ``HOLD_STEPS`` held
+        and standing still it plans a manoeuvre (:meth:`_plan_manoeuvre`), and again every
+        ``HOLD_RETRY`` steps while none is found.
+        """
+        held = self._held_target is not None and not refused
+        held = held and self.phase in ("turn_guard", "worker_stop")
+        self._held_run = self._held_run + 1 if held else 0
+        if self._held_run < HOLD_STEPS or (self._held_run - HOLD_STEPS) % HOLD_RETRY:
+            return
+        if abs(speed) > 0.02 or abs(self._spin) > 0.05 or self._held_target is None:
+            return
+        found = self._plan_manoeuvre(pose, self._held_target)
+        if found is not None:
+            self._manoeuvre, self._manoeuvre_stage = found[:4], 0
+            self._manoeuvre_floors = found[4:]
+            self.manoeuvres += 1
+
+    def _plan_manoeuvre(
+        self, pose: NDArray[np.float64], target: NDArray[np.float64]
+    ) -> tuple[float, float, float, float, float, float] | None:
+        """The cheapest turn in place and straight run after which the robot is no longer held.
+
+        Candidates: a turn by ``beta`` (0 to ±π, every ``MANOEUVRE_TURN_STEP``), then a straight
+        run by ``d`` along the new heading (up to ``MANOEUVRE_RUN`` m ahead; also back where the
+        drive can reverse), cost ``MANOEUVRE_TURN_COST * |beta| + |d|``. The turn must pass the
+        checks of a turn in place, and keep clear of the workers on the lidar; the run, over its
+        whole length, must keep its clearance from the shelves, the other robots' published
+        footprints and the workers, stay out of the cells that another robot covers or claims,
+        and end in a cell the robot holds. Where it ends, the turn towards ``target`` must be
+        clear and the lane towards it free of workers; the run must end farther from the workers
+        than it starts (2 cm, or ``WORKER_CLEARANCE``), and the turn there must not bring them
+        closer. Returns the turn's heading, the run's end (x, y), the heading towards
+        ``target`` and the least gaps to keep to the robots and the workers; or None.
+        """
+        if self._neighbour_turns(pose):
+            return None
+        robots = self._robot_poses(pose, within=2.5)
+        workers = self._worker_points(pose, 2.0)
+        gaps = self._gaps(pose[None], robots, workers)
+        floors = (min(TURN_CLEARANCE, gaps[0]) - 1e-3, min(WORKER_CLEARANCE, gaps[1]) - 1e-3)
+        taken = {
+            tuple(k)
+            for agent, m in self.channel.read().items()
+            if agent != self.context.agent
+            for k in m["cells"]
+        }
+        mine = self._cells_held(pose)
+        n_turn = int(math.pi / MANOEUVRE_TURN_STEP)
+        n_run = round(MANOEUVRE_RUN / MANOEUVRE_RUN_STEP)
+        runs = range(-n_run if self.limits.v_min < 0.0 else 0, n_run + 1)
+        candidates = sorted(
+            (MANOEUVRE_TURN_COST * abs(kb) * MANOEUVRE_TURN_STEP + abs(kd) * MANOEUVRE_RUN_STEP,
+             kb, kd)
+            for kb in range(-n_turn, n_turn + 1)
+            for kd in runs
+            if kb or kd
+        )  # fmt: skip
+        # a longer turn (run) contains the shorter one: where that fails, so does it
+        turn_ok: dict[int, bool] = {0: True}
+        run_ok: dict[tuple[int, int], bool] = {}
+        for _, kb, kd in candidates:
+            beta = kb * MANOEUVRE_TURN_STEP
+            if kb not in turn_ok:
+                shorter = turn_ok.get(kb - (1 if kb > 0 else -1), True)
+                turn_ok[kb] = shorter and self._turn_clear(pose, beta, workers, floors[1])
+            if not turn_ok[kb]:
+                continue
+            heading = float(pose[2] + beta)
+            c, s = math.cos(heading), math.sin(heading)
+            d = kd * MANOEUVRE_RUN_STEP
+            if (kb, kd) not in run_ok:
+                if kd and not run_ok.get((kb, kd - (1 if kd > 0 else -1)), True):
+                    run_ok[(kb, kd)] = False
+                else:
+                    u = np.linspace(0.0, d, max(2, int(abs(d) / 0.025) + 2))
+                    poses = np.c_[pose[0] + u * c, pose[1] + u * s, np.full_like(u, heading)]
+                    cell = self.grid.world_to_cell(float(poses[-1, 0]), float(poses[-1, 1]))
+                    run_ok[(kb, kd)] = cell in mine and (
+                        kd == 0 or self._run_clear(poses, robots, workers, floors, taken, mine)
+                    )
+            if not run_ok[(kb, kd)]:
+                continue
+            end = np.array([pose[0] + d * c, pose[1] + d * s, heading])
+            end_gap = self._gaps(end[None], [], workers)[1]
+            if self._held_shape is not None:  # where the robot will steer from there
+                target = _carrot(self._held_shape, self._held_shape.project(end[:2]), 0.35)
+            if end_gap < min(WORKER_CLEARANCE, gaps[1] + 0.02):
+                continue  # it ends farther from the workers (not sliding along one)
+            if self._unheld_at(end, target, workers, min(WORKER_CLEARANCE, end_gap) - 1e-3):
+                face = math.atan2(target[1] - end[1], target[0] - end[0])
+                return heading, float(end[0]), float(end[1]), face, *floors
+        return None
+
+    def _unheld_at(
+        self,
+        pose: NDArray[np.float64],
+        target: NDArray[np.float64],
+        workers: NDArray[np.float64],
+        floor: float,
+    ) -> bool:
+        """Whether at ``pose`` the turn towards ``target`` is clear and no worker is in the lane.
+
+        The lane towards ``target`` and the lane along the heading (the route may bend towards a
+        worker still beside the robot's front).
+        """
+        d = target - pose[:2]
+        bearing = math.atan2(d[1], d[0])
+        for lane in (bearing, float(pose[2])) if len(workers) else ():
+            cb, sb = math.cos(lane), math.sin(lane)
+            rel = workers - pose[:2]
+            x = rel[:, 0] * cb + rel[:, 1] * sb
+            y = rel[:, 1] * cb - rel[:, 0] * sb
+            reach = self._half_length + self.stop_distance
+            if ((x > 0) & (x < reach) & (np.abs(y) < self._lane_half_width)).any():
+                return False
+        alpha = float(wrap_angle(bearing - pose[2]))
+        if abs(alpha) < 0.05:
+            return True
+        return (
+            self._free_to_turn(pose, alpha)
+            and self._turn_misses_shelves(pose, alpha)
+            and self._turn_clear(pose, alpha, workers, floor, robots_too=False)
+        )
+
+    def _turn_clear(
+        self,
+        pose: NDArray[np.float64],
+        alpha: float,
+        workers: NDArray[np.float64],
+        floor: float,
+        *,
+        robots_too: bool = True,
+    ) -> bool:
+        """Whether a turn in place by ``alpha`` passes the turn's checks and misses the workers.
+
+        The footprint at every heading the turn passes (every 0.03 rad) keeps ``floor`` from
+        every worker point; with ``robots_too`` the checks of a turn in place apply as well
+        (:meth:`_free_to_turn`, :meth:`_turn_misses_shelves`).
+        """
+        if robots_too and not (
+            self._free_to_turn(pose, alpha) and self._turn_misses_shelves(pose, alpha)
+        ):
+            return False
+        if not len(workers):
+            return True
+        headings = pose[2] + np.linspace(0.0, alpha, max(2, int(abs(alpha) / 0.03) + 2))
+        n = np.ones_like(headings)
+        gaps = rectangle_point_distance(
+            n * pose[0], n * pose[1], headings, workers, self._half_length, self._half_width
+        )
+        return bool(gaps.min() >= floor)
+
+    def _run_clear(
+        self,
+        poses: NDArray[np.float64],
+        robots: Poses,
+        workers: NDArray[np.float64],
+        floors: tuple[float, float],
+        taken: Collection[Any],
+        mine: Collection[Cell],
+    ) -> bool:
+        """Whether the footprint at every pose of a straight run keeps clear of everything.
+
+        Inflated by ``TURN_CLEARANCE`` it must miss the shelves and the cells another robot
+        covers or claims (unless the robot holds them too); it keeps ``floors`` (robots,
+        workers) from the other robots' published footprints and from the worker points.
+        """
+        hl, hw = self._half_length + TURN_CLEARANCE, self._half_width + TURN_CLEARANCE
+        occ = np.asarray(self.floor.occupied, dtype=bool)
+        res, (ox, oy) = self.floor.resolution, self.floor.origin
+        for x, y, th in poses:
+            pts = _outline((float(x), float(y), float(th)), hl, hw)
+            ix = np.floor((pts[:, 0] - ox) / res).astype(np.int64)
+            iy = np.floor((pts[:, 1] - oy) / res).astype(np.int64)
+            inside = (ix >= 0) & (iy >= 0) & (ix < occ.shape[1]) & (iy < occ.shape[0])
+            if not inside.all() or occ[iy, ix].any():
+                return False  # a shelf
+            for qx, qy in pts:
+                k = self.grid.world_to_cell(float(qx), float(qy))
+                if k not in mine and k in taken:
+                    return False  # a cell another robot covers or claims
+        robot_gap, worker_gap = self._gaps(poses, robots, workers)
+        return robot_gap >= floors[0] and worker_gap >= floors[1]
+
+    def _gaps(
+        self, poses: NDArray[np.float64], robots: Poses, workers: NDArray[np.float64]
+    ) -> tuple[float, float]:
+        """The least gaps of the footprint at ``poses`` to the robots' footprints and workers."""
+        hl, hw = self._half_length, self._half_width
+        xs, ys, ths = poses[:, 0], poses[:, 1], poses[:, 2]
+        robot_gap = math.inf
+        for other in robots:
+            mine = rectangle_point_distance(xs, ys, ths, _outline(other, hl, hw), hl, hw)
+            ox, oy, oth = (np.array([v]) for v in other)
+            theirs = [
+                rectangle_point_distance(
+                    ox, oy, oth, _outline((float(x), float(y), float(t)), hl, hw), hl, hw
+                )[0]
+                for x, y, t in poses
+            ]
+            robot_gap = min(robot_gap, float(mine.min()), min(theirs))
+        worker_gap = math.inf
+        if len(workers):
+            worker_gap = float(rectangle_point_distance(xs, ys, ths, workers, hl, hw).min())
+        return robot_gap, worker_gap
+
+    def _worker_points(self, pose: NDArray[np.float64], radius: float) -> NDArray[np.float64]:
+        """The lidar hits within ``radius`` that are neither shelves nor robots, (n, 2) points.
+
+        As in :meth:`_worker_within`: a hit counts where the point 2 cm beyond it is free on
+        the floor plan and more than 5 cm from every other robot's published footprint.
+        """
+        near = np.flatnonzero(self._lidar < radius)
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        robots = self._robot_poses()
+        out = []
+        for i in near:
+            dx, dy = c * self._cos[i] - s * self._sin[i], s * self._cos[i] + c * self._sin[i]
+            r = float(self._lidar[i])
+            bx, by = pose[0] + (r + 0.02) * dx, pose[1] + (r + 0.02) * dy
+            if not self.floor.is_free(self.floor.world_to_cell(float(bx), float(by))):
+                continue  # a shelf
+            if self._robot_gap(robots, float(bx), float(by)) > 0.05:
+                out.append((pose[0] + r * dx, pose[1] + r * dy))
+        return np.array(out, dtype=np.float64).reshape(-1, 2)
+
+    def _cells_held(self, pose: NDArray[np.float64]) -> set[Cell]:
+        """The cells a manoeuvre may use: those the robot covers, claims or reaches into.
+
+        Reaches into: the footprint inflated by ``TURN_CLEARANCE``, where the robot stands.
+        """
+        hl, hw = self._half_length + TURN_CLEARANCE, self._half_width + TURN_CLEARANCE
+        pts = _outline((float(pose[0]), float(pose[1]), float(pose[2])), hl, hw)
+        reach = {self.grid.world_to_cell(float(x), float(y)) for x, y in pts}
+        return set(self._covered) | {cell for cell, _ in self.route} | reach
+
+    def _neighbour_turns(self, pose: NDArray[np.float64]) -> bool:
+        """Whether a robot whose footprint reaches into the turning circle turns or manoeuvres."""
+        sweep = math.hypot(self._half_length, self._half_width)
+        for agent, m in self.channel.read().items():
+            if agent == self.context.agent or "pose" not in m or not m.get("turning"):
+                continue
+            x, y, th = (np.array([v]) for v in m["pose"])
+            d = rectangle_point_distance(
+                x, y, th, pose[:2][None], self._half_length, self._half_width
+            )
+            if float(d[0]) < sweep + 0.03:
+                return True
+        return False
+
+    def _manoeuvre_step(self, pose: NDArray[np.float64]) -> NDArray[np.float32] | None:
+        """One step of the manoeuvre: the turn, the straight run, the turn towards the target.
+
+        None once it is over.
+
+        Every step re-checks the rest of it (a worker may step in, a robot may come closer);
+        where it is no longer clear the manoeuvre ends where the robot stands. While it lasts
+        the robot publishes that it turns, so that its neighbours do not turn into it.
+        """
+        assert self._manoeuvre is not None
+        heading, gx, gy, face = self._manoeuvre
+        workers = self._worker_points(pose, 2.0)
+        robots = self._robot_poses(pose, within=2.5)
+        floors = self._manoeuvre_floors  # the gaps it was planned with (the lidar moves on)
+        for stage, goal in ((0, heading), (2, face)):
+            if self._manoeuvre_stage != stage:
+                continue
+            rest = float(wrap_angle(goal - pose[2]))
+            if abs(rest) >= 0.05 or abs(self._spin) > 0.2:
+                if abs(rest) >= 0.05 and not self._turn_clear(pose, rest, workers, floors[1]):
+                    return self._end_manoeuvre()
+                self._turn_now = True
+                w = math.copysign(self._stoppable_spin(rest), rest) if abs(rest) >= 0.05 else 0.0
+                return self._command(0.0, w)
+            self._manoeuvre_stage += 1
+        if self._manoeuvre_stage > 2:
+            self._manoeuvre = None
+            self._held_run = 0
+            return None
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        along = (gx - pose[0]) * c + (gy - pose[1]) * s
+        if abs(along) < 0.02:
+            self._manoeuvre_stage = 2
+            return self._command(0.0, 0.0)
+        taken = {
+            tuple(k)
+            for agent, m in self.channel.read().items()
+            if agent != self.context.agent
+            for k in m["cells"]
+        }
+        mine = self._cells_held(pose)
+        u = np.linspace(0.0, along, max(2, int(abs(along) / 0.025) + 2))
+        poses = np.c_[pose[0] + u * c, pose[1] + u * s, np.full_like(u, pose[2])]
+        if not self._run_clear(poses, robots, workers, floors, taken, mine):
+            return self._end_manoeuvre()
+        self._turn_now = True
+        return self._command(math.copysign(min(CREEP_SPEED, 2.0 * abs(along)), along), 0.0)
+
+    def _end_manoeuvre(self) -> NDArray[np.float32]:
+        """Stops the manoeuvre where the robot stands (the hold is counted afresh)."""
+        self._manoeuvre = None
+        self._held_run = 0
+        return self._command(0.0, 0.0)
+
     def _final_leg(self, pose: NDArray[np.float64]) -> NDArray[np.float32]:
         """From the goal cell's centre to the goal itself, slowly.
 
@@ -519,6 +847,7 @@ class FleetPolicy:
                 self.phase = "creep"  # the turn is held: creep straight on towards the target
                 return self._command(CREEP_SPEED, 0.0)
             self.phase = "turn_guard"
+            self._held_target = target
             return self._command(0.0, 0.0)
         self.phase = "turn"
         self._turn_now = True
@@ -614,6 +943,7 @@ class FleetPolicy:
 
         The phases: ``drive`` (a straight run), ``arc`` (a turn's arc, or braking for one),
         ``turn`` (turning in place), ``creep`` (straight on, slowly, while a turn is held),
+        ``manoeuvre`` (a short turn and straight run that frees a held turn or lane),
         ``turn_guard`` (a turn in place held back by a robot
         reaching into its circle), ``stopped`` (on the stop point), ``dependency_wait``
         (stopped because the next cell was refused), ``worker_stop`` and ``no_plan``.
@@ -623,6 +953,7 @@ class FleetPolicy:
             "longest_dependency_wait_steps": self.longest_wait,
             "fleet_replans": self.server.version,
             "worker_backoffs": self.backoffs,
+            "manoeuvres": self.manoeuvres,
             "phase_steps": dict(self.phase_steps),
         }
 
@@ -894,6 +1225,23 @@ TURN_CLEARANCE = 0.02
 SHELF_CLEARANCE = 0.005
 #: Speed (m/s) and look-ahead (m) of a robot that creeps on while its turn is held.
 CREEP_SPEED, CREEP_LOOK = 0.2, 0.15
+#: The least gap a manoeuvre keeps to a worker seen on the lidar, m.
+WORKER_CLEARANCE = 0.05
+#: Control steps held by its own body (a turn or a lane) before a robot manoeuvres; then every
+#: ``HOLD_RETRY`` steps while no manoeuvre is found.
+HOLD_STEPS, HOLD_RETRY = 30, 20
+#: A manoeuvre's turn (rad, steps of) and straight run (m, at most and steps of), and the cost of
+#: a radian of turn against a metre of run.
+MANOEUVRE_TURN_STEP, MANOEUVRE_RUN, MANOEUVRE_RUN_STEP = 0.15, 0.5, 0.05
+MANOEUVRE_TURN_COST = 0.35
+
+
+def _carrot(shape: RouteShape, index: int, look: float) -> NDArray[np.float64]:
+    """The point of ``shape`` ``look`` metres (of arc) ahead of point ``index`` (or its end)."""
+    ahead = index
+    while ahead + 1 < len(shape.s) and shape.s[ahead] - shape.s[index] < look:
+        ahead += 1
+    return np.asarray(shape.points[ahead], dtype=np.float64)
 
 
 def _outline(
