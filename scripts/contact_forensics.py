@@ -193,15 +193,17 @@ def run_one(
     env = acodwa_env.parallel_env(**kw)
     obs, infos = env.reset(seed=seed)
     agents = list(env.agents)
-    pols = {a: make_policy(policy, **(overrides or {})) for a in agents}
+    pols: dict[str, Any] = {a: make_policy(policy, **(overrides or {})) for a in agents}
     for k, a in enumerate(agents):
         pols[a].reset(infos[a]["context"], seed=forensics_seed(seed, k))
     u = env.unwrapped if hasattr(env, "unwrapped") else env
     world, grid, spec = u.world, u.layout.grid, u.config.robot
-    outline = shelf_outline(np.asarray(grid.occupied), grid.resolution, tuple(grid.origin))
+    assert world is not None, "reset the env first"
+    origin = (float(grid.origin[0]), float(grid.origin[1]))
+    outline = shelf_outline(np.asarray(grid.occupied), grid.resolution, origin)
     hl, hw, dt = spec.length / 2, spec.width / 2, u.config.physics.dt
     index = {a: u.agent_name_mapping[a] for a in agents}
-    history = {a: deque(maxlen=HISTORY) for a in agents}
+    history: dict[str, deque[tuple[Any, ...]]] = {a: deque(maxlen=HISTORY) for a in agents}
     events: list[dict[str, Any]] = []
     reached = dict.fromkeys(agents, False)
     tasks = dict.fromkeys(agents, 0)
@@ -302,7 +304,7 @@ def table(results: list[dict[str, Any]], policies: list[str]) -> str:
     for p, lay in groups:
         rs = [r for r in results if r["policy"] == p and lay in (None, r["layout"])]
         robots = sum(r["robots"] for r in rs)
-        ev = Counter()
+        ev: Counter[str] = Counter()
         for r in rs:
             ev.update(r["counts"])
         succ = sum(r["success"] * r["robots"] for r in rs) / max(robots, 1)

@@ -28,6 +28,7 @@ import acodwa_env  # noqa: E402
 from acodwa_env.errors import TaskError  # noqa: E402
 from acodwa_env.policy import agent_seed  # noqa: E402
 from baselines.evaluation.experiment import load_experiment, scenario_configs  # noqa: E402
+from baselines.fleet.policy import FleetPolicy  # noqa: E402
 from baselines.fleet.prioritized import BLOCKED  # noqa: E402
 from baselines.registry import make_policy  # noqa: E402
 
@@ -46,7 +47,11 @@ def trace_episode(config: Any, seed: int) -> tuple[dict[int, list[tuple[str, Any
     env = acodwa_env.parallel_env(config)
     obs, _ = env.reset(seed=seed)
     agents = list(env.agents)
-    pols = {a: make_policy("fleet_prioritized") for a in agents}
+    pols: dict[str, FleetPolicy] = {}
+    for a in agents:
+        pol = make_policy("fleet_prioritized")
+        assert isinstance(pol, FleetPolicy), "fleet_prioritized builds a FleetPolicy"
+        pols[a] = pol
     for i, a in enumerate(agents):
         pols[a].reset(env.unwrapped.episode_context(a), seed=agent_seed(seed, i))
     trace: dict[int, list[tuple[str, Any, int]]] = {pols[a].robot: [] for a in agents}

@@ -233,7 +233,7 @@ def kill_and_resume(
         }  # fmt: skip
         problem = verify(folder) if (folder / "results.csv").exists() else None
         damaged = problem is not None
-        if damaged:
+        if problem is not None:
             entry["damage"] = problem[:240]
             entry["plain_resume"] = refused_unchanged(experiment, folder)
         log.append(entry)

@@ -68,11 +68,13 @@ def _outline(x: float, y: float, th: float, hl: float, hw: float, k: int = 6) ->
 
 def pair_clearance(p: np.ndarray, q: np.ndarray, hl: float, hw: float) -> float:
     """Approximate rectangle-rectangle distance (outline samples both ways), m."""
+    out_p = _outline(float(p[0]), float(p[1]), float(p[2]), hl, hw)
+    out_q = _outline(float(q[0]), float(q[1]), float(q[2]), hl, hw)
     a = rectangle_point_distance(
-        np.array([p[0]]), np.array([p[1]]), np.array([p[2]]), _outline(*q, hl, hw), hl, hw
+        np.array([p[0]]), np.array([p[1]]), np.array([p[2]]), out_q, hl, hw
     )[0]
     b = rectangle_point_distance(
-        np.array([q[0]]), np.array([q[1]]), np.array([q[2]]), _outline(*p, hl, hw), hl, hw
+        np.array([q[0]]), np.array([q[1]]), np.array([q[2]]), out_p, hl, hw
     )[0]
     return float(min(a, b))
 
@@ -134,28 +136,29 @@ def run_one(
         )  # fmt: skip
     obs, infos = env.reset(seed=seed)
     agents = list(env.agents)
-    pols = {a: make_policy(policy, **(overrides or {})) for a in agents}
+    pols: dict[str, Any] = {a: make_policy(policy, **(overrides or {})) for a in agents}
     for k, a in enumerate(agents):
         pols[a].reset(env.episode_context(a), seed=agent_seed(seed, k))
     u = env.unwrapped if hasattr(env, "unwrapped") else env
     world = u.world
+    assert world is not None, "reset the env first"
     tracker = world.contacts
     # (begin|sep, time, key, counted, other shape's collision type, robot)
     log: list[tuple[str, float, Any, bool, int, int]] = []
 
-    def _who(arb):  # type: ignore[no-untyped-def]
+    def _who(arb):
         a, b = arb.shapes
         if tracker.robot_of_shape.get(a) is None:
             a, b = b, a
         return b.collision_type, tracker.robot_of_shape[a]
 
-    def begin(arb, space, data):  # type: ignore[no-untyped-def]
+    def begin(arb, space, data):
         before = int(tracker.totals.sum())
         tracker._begin(arb, space, data)
         key = tracker._members(arb)[1]
         log.append(("begin", tracker.time, key, int(tracker.totals.sum()) > before, *_who(arb)))
 
-    def separate(arb, space, data):  # type: ignore[no-untyped-def]
+    def separate(arb, space, data):
         tracker._separate(arb, space, data)
         log.append(("sep", tracker.time, tracker._members(arb)[1], False, *_who(arb)))
 
@@ -169,7 +172,7 @@ def run_one(
     rr_events: list[dict[str, Any]] = []
     obstacle_events: Counter[str] = Counter()
     static_events: Counter[str] = Counter()
-    contact_time = Counter()
+    contact_time: dict[str, float] = {}
     clear = []
     act_times = []
     tasks = dict.fromkeys(agents, 0)
@@ -197,7 +200,8 @@ def run_one(
             tasks[a] = info["tasks_completed"]
             for kind in KINDS:
                 on = info[f"in_contact_{kind}"]
-                contact_time[kind] += dt * (0.5 if kind == "robot" else 1.0) * bool(on)
+                share = dt * (0.5 if kind == "robot" else 1.0) * bool(on)
+                contact_time[kind] = contact_time.get(kind, 0.0) + share
         for kind, t_ev, key, counted, other, i in log[n_log:]:
             if kind != "begin" or not counted:
                 continue
@@ -268,7 +272,7 @@ def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
     clear = np.concatenate([np.asarray(r["clearance"]) for r in runs])
     gaps = np.asarray([g for r in runs for g in r["gaps"]])
     dur = np.asarray([d for r in runs for d in r["durations"]])
-    ct = Counter()
+    ct: Counter[str] = Counter()
     for r in runs:
         ct.update(r["contact_time"])
     return {

@@ -162,7 +162,8 @@ def analyse(result: dict[str, Any]) -> list[dict[str, Any]]:
 
 def run_traced(*args: Any) -> dict[str, Any]:
     """One traced episode, reduced to its outcome and stuck stretches (no raw trace)."""
-    r = run_one(*args, trace=True)
+    traced: dict[str, Any] = {"trace": True}  # the job tuples stop before run_one's trace
+    r = run_one(*args, **traced)
     r["stalls"] = analyse(r)
     r["trace"] = None
     return r

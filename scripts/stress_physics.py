@@ -195,7 +195,9 @@ def penetration(env: Any) -> np.ndarray:
             if col is None:
                 continue
             if isinstance(hit.shape, pymunk.Circle):
-                cx, cy = hit.shape.body.position
+                body = hit.shape.body
+                assert body is not None, "a shape in the space has a body"
+                cx, cy = body.position
                 gap = _box_distance(cx, cy, poses[r.index], spec.length / 2, spec.width / 2)
                 d = hit.shape.radius - gap
             else:
