@@ -334,5 +334,10 @@ def test_handover_needs_a_residual_checkpoint_and_the_shield_filters(tiny_run):
         a = pol.act(obs["robot_0"])
         assert a.shape == (2,) and np.all(np.abs(a) <= 1)
         obs, *_ = env.step({ag: a if ag == "robot_0" else np.zeros(2, np.float32) for ag in obs})
-    assert pol.stats()["shield_slowed"] + pol.stats()["shield_stopped"] <= 5
     assert pol.shield is not None and pol.shield.stats.decisions == 5
+    stats = pol.stats()
+    assert (stats["shield_slowed"], stats["shield_stopped"]) == (
+        pol.shield.stats.slowed,
+        pol.shield.stats.stopped,
+    )
+    assert "handovers" not in stats  # no handover asked for
