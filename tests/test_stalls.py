@@ -10,7 +10,15 @@ Two tight spots where a DWA robot stopped making progress without touching anyth
 - a robot spawned with its front at a shelf corner (``tests/layouts/corner_turn_12x10.txt``,
   0.5 m cells) faced its target but could not advance; the escape turned it away (yield) and
   the objective turned it back, for good. Now the escape turns it to the nearest heading from
-  which a straight drive is clear and drives out ("align", "advance").
+  which a straight drive is clear and drives out ("align", "advance");
+- a robot 7 cm beside a shelf face past a 1.5 m cross gap (generated tuning layout 4), its
+  target behind-left: the escape aligned with a drive along the face, which moved the trap
+  (and its alignment turn was checked over a whole radian, not the turn that was left), so it
+  yielded by turning on the spot, for 60 s. Now a heading whose drive ends with room to turn is
+  preferred, and the drive may take a gentle arc away from the face;
+- on the paper site, beside a shelf end with the heading 0.05 rad off the aligned one, the
+  escape counted itself aligned and drove a straight line that closed on the shelf, stood, and
+  did so for good. Now alignment ends within 0.02 rad.
 """
 
 from __future__ import annotations
@@ -102,3 +110,22 @@ def test_escape_turn_slows_down_to_stop_at_the_target_bearing():
     left = abs(math.remainder(math.atan2(target[1] - y, target[0] - x) - th, 2 * math.pi))
     overshoot = w_c * w_c / (2 * d.limits.alpha)  # the turn still to come while braking
     assert overshoot < left + d.turn_done, f"hands over at {w_c:.2f} rad/s, {left:.2f} rad left"
+
+
+@pytest.mark.parametrize("policy", ["astar_dwa", "aco_dwa"])
+def test_beside_a_shelf_face_the_escape_drives_away_from_it(policy):
+    """Generated tuning layout 4, seed 2: the stuck pose, the goal through the cross gap."""
+    events, reached, modes = _run(
+        policy, "generated:4", (17.305, 7.176, -0.028), (16.75, 9.25), steps=300, cell_size=0.5
+    )
+    assert events == 0
+    assert reached, f"{policy} did not pass the cross gap within 30 s (modes {sorted(modes)})"
+
+
+def test_alignment_ends_on_the_checked_heading():
+    """Paper site, tuning seed 2 of the random pairs: stood for good at a shelf end, now leaves."""
+    events, reached, modes = _run(
+        "astar_dwa", "paper_30x30", (23.822, 9.676, 0.056), (23.0, 13.5), steps=450
+    )
+    assert events == 0
+    assert reached, f"did not turn into the aisle within 45 s (modes {sorted(modes)})"

@@ -64,6 +64,12 @@ SCORINGS = ("kernel", "reference")
 #: the critics that the candidate kernel computes
 _KERNEL_CRITICS = frozenset(("heading", "clearance", "velocity"))
 
+#: the body's least clearance over an escape's alignment turn, sampled every 0.05 rad, m: the
+#: distance field under-reads a shelf corner by up to about 2 cm, more than ``CONTACT_GUARD``
+SWEEP_GUARD = 0.03
+#: the largest turn rate of the escape's drive out of a tight spot (one step of α·Δt), rad/s
+ADVANCE_TURN = 0.3
+
 __all__ = ["NOMINAL_WEIGHTS", "Decision", "DynamicWindowController", "normalise", "rollout"]
 
 
@@ -370,6 +376,14 @@ class DynamicWindowController:
         k = (r.t[None, :] * u[:, None] < stop[:, None] - 1e-9).sum(axis=1)
         return np.minimum(k, r.t.size - 1)
 
+    def _turn_room(self) -> float:
+        """The centre's distance from the floor plan at which the body can turn in place, m.
+
+        The half diagonal of the footprint (the corners' sweep) + ``CONTACT_GUARD`` + 0.02 m.
+        """
+        fp = self.footprint
+        return math.hypot(0.5 * fp.length, 0.5 * fp.width) + CONTACT_GUARD + 0.02
+
     def _keeps_turn_room(
         self,
         pose: Sequence[float],
@@ -399,7 +413,7 @@ class DynamicWindowController:
         the arithmetic of the numpy code below (the reference).
         """
         fp = self.footprint
-        room = math.hypot(0.5 * fp.length, 0.5 * fp.width) + CONTACT_GUARD + 0.02
+        room = self._turn_room()
         now = float(field_at(self.field, np.array(pose[0]), np.array(pose[1])))
         rows = np.arange(len(r))
         xs, ys, th = r.x[rows, k], r.y[rows, k], r.theta[rows, k]
@@ -671,11 +685,16 @@ class DynamicWindowController:
 
         Headings every 0.1 rad on both sides of ``bearing`` (nearest first, at most π away) are
         tried; one qualifies when the turn in place to it keeps the body clear of the floor plan
-        over the whole sweep (no closer than ``CONTACT_GUARD``, or than now when already closer)
+        over the whole sweep (no closer than ``SWEEP_GUARD``, or than now when already closer)
         and a straight drive of ``ADVANCE`` m at 0.3 m/s from it is free of contact and
-        admissible (eq 15) for the inflated footprint. None: no such heading.
+        admissible (eq 15) for the inflated footprint. A heading whose drive ends where the body
+        can turn in place (the centre at least the half diagonal plus ``CONTACT_GUARD`` + 0.02 m
+        from the floor plan, the turn room of :meth:`_keeps_turn_room`) is preferred to one
+        whose drive ends as tight as it began: a robot beside a shelf face that cannot turn
+        towards its target must first get away from the face, and a drive along it only moves
+        the trap. None: no qualifying heading.
         """
-        need = min(CONTACT_GUARD, self._body_clearance(pose) - 1e-3)
+        need = min(SWEEP_GUARD, self._body_clearance(pose) - 1e-3)
         theta = float(pose[2])
         gap = math.remainder(bearing - theta, 2 * math.pi)
         turns = {
@@ -686,15 +705,21 @@ class DynamicWindowController:
         # nearest the bearing first, then the smaller turn
         order = sorted(turns, key=lambda d: (abs(math.remainder(d - gap, 2 * math.pi)), abs(d)))
         u = np.array([0.3])
-        t_out = self.t[min(round(ADVANCE / 0.3 / self.dt), self.t.size - 1)]
+        k_out = min(round(ADVANCE / 0.3 / self.dt), self.t.size - 1)
+        t_out = self.t[k_out]
+        room = self._turn_room()
+        tight: float | None = None  # the first qualifying heading whose drive ends tight
         for d in order:
             sweep = theta + np.linspace(0.0, d, max(2, int(abs(d) / 0.05) + 1))[1:]
             if min(self._body_clearance((pose[0], pose[1], h)) for h in sweep) <= need:
                 continue
             drive = self._static((pose[0], pose[1], theta + d), u, np.zeros(1))
             if drive.t_hit[0] > t_out and bool(self.admissible(drive)[0]):
-                return theta + d
-        return None
+                end = field_at(self.field, drive.x[:, k_out], drive.y[:, k_out])
+                if float(end[0]) >= room:
+                    return theta + d
+                tight = theta + d if tight is None else tight
+        return tight
 
     def _body_clearance(self, pose: Sequence[float]) -> float:
         """Clearance of the un-inflated footprint at ``pose`` from the floor plan, m."""
@@ -702,23 +727,36 @@ class DynamicWindowController:
         assert r.start_clearance is not None, "the evaluator gives the start clearance"
         return float(r.start_clearance)
 
-    def advance_speed(self, pose: Sequence[float], u: float, scan: Scan | None) -> float:
-        """The fastest admissible straight drive at most one acceleration step above ``u``.
+    def advance_command(
+        self, pose: Sequence[float], u: float, scan: Scan | None
+    ) -> tuple[float, float]:
+        """The escape's drive out of a tight spot: (u, ω), one acceleration step above ``u``.
 
-        Straight candidates up to min(u + a_lin·Δt, 0.3 m/s), free of contact over the horizon
-        against the floor plan (and, with a scan and ``dynamic_ttc``, the dynamic obstacles)
-        and admissible (eq 15). 0: none moves.
+        Candidates: speeds up to min(u + a_lin·Δt, 0.3 m/s) on the straight line and on arcs of
+        ω ∈ {±``ADVANCE_TURN``, ±``ADVANCE_TURN``/2} (within one step of angular acceleration),
+        free of contact over the horizon against the floor plan (and, with a scan and
+        ``dynamic_ttc``, the dynamic obstacles) and admissible (eq 15). The chosen one ends its
+        rollout with the most turn room (:meth:`_turn_room`, counted up to that radius), then
+        is the fastest, then the straightest: along a shelf face that leaves no room to turn,
+        an arc away from it is what frees the robot; where the straight drive ends with room,
+        it is the straight drive. (0, 0): none moves.
         """
         top = min(u + self.limits.a_lin * self.dt, 0.3)
-        v = np.linspace(0.0, top, 7)[1:]
-        r = self._static(pose, v, np.zeros(v.size))
+        speeds = np.linspace(0.0, top, 7)[1:]
+        turns = np.array([0.0, -0.5, 0.5, -1.0, 1.0]) * ADVANCE_TURN
+        v, w = (a.ravel() for a in np.meshgrid(speeds, turns, indexing="ij"))
+        r = self._static(pose, v, w)
         ok = self.admissible(r) & ~np.isfinite(r.t_hit)
         if scan is not None and len(scan.dynamic_points):
-            dyn = self.evaluate(pose, v, np.zeros(v.size), scan)
+            dyn = self.evaluate(pose, v, w, scan)
             ok &= self.admissible(dyn)
             if self.dynamic_ttc is not None:
                 ok &= self._dynamic_safe(pose, dyn, scan)
-        return float(v[ok].max()) if ok.any() else 0.0
+        if not ok.any():
+            return 0.0, 0.0
+        room = np.minimum(field_at(self.field, r.x[:, -1], r.y[:, -1]), self._turn_room())
+        best = min(np.flatnonzero(ok), key=lambda i: (-round(float(room[i]), 3), -v[i], abs(w[i])))
+        return float(v[best]), float(w[best])
 
     def in_place(
         self,
@@ -748,19 +786,22 @@ class DynamicWindowController:
         scan: Scan | None,
         *,
         body: bool = False,
+        span: float | None = None,
     ) -> NDArray[np.bool_]:
         """Which turns in place (v = 0, ω = ``spins``) are clear over the next ``turn_check``.
 
-        The check covers ``turn_check`` radians plus the turn that stopping takes (one control
-        period of reaction and |ω|²/(2·α)): the whole sweep of the manoeuvre, against the floor
-        plan and (with ``scan`` and ``dynamic_ttc``) the dynamic points. ``body``: against the
-        floor plan only the body itself counts (the un-inflated footprint must stay
-        ``CONTACT_GUARD`` clear, or get no closer than now when it is not), the last resort of
-        a robot that cannot turn within its margin.
+        The check covers ``turn_check`` radians (``span`` when given: the turn that is left to
+        a known heading) plus the turn that stopping takes (one control period of reaction and
+        |ω|²/(2·α)): the whole sweep of the manoeuvre, against the floor plan and (with
+        ``scan`` and ``dynamic_ttc``) the dynamic points. ``body``: against the floor plan only
+        the body itself counts (the un-inflated footprint must stay ``CONTACT_GUARD`` clear, or
+        get no closer than now when it is not), the last resort of a robot that cannot turn
+        within its margin.
         """
         rate = max(float(np.abs(spins).max()), 1e-6)
         stop = rate * self.dt + rate * rate / (2.0 * self.limits.alpha)
-        horizon = min(float(self.t[-1]), (self.turn_check + stop) / rate)
+        angle = self.turn_check if span is None else span
+        horizon = min(float(self.t[-1]), (angle + stop) / rate)
         if body:  # the un-inflated footprint, CONTACT_GUARD short of touching (or no deeper)
             alone = self._body_evaluator()(pose, np.zeros(spins.size), spins, np.zeros((0, 2)))
             c0 = float(alone.start_clearance)  # type: ignore[arg-type]

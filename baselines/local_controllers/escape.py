@@ -9,7 +9,8 @@ times out. The modes and what the robot does in each:
   transient mode that picks the next one);
 - ``"align"``: turn in place to the heading nearest the target bearing from which the robot
   can drive straight ahead (the way into a narrow passage or past a shelf corner);
-- ``"advance"``: drive straight ahead from that heading until it is out of the tight spot;
+- ``"advance"``: drive ahead from that heading, straight or on a gentle arc away from the floor
+  plan, until it is out of the tight spot;
 - ``"yield"``: drive the admissible candidate with the most room ahead, away from the others;
 - ``"stand"``: wait;
 - ``"force"``: after ``force_after`` escapes at one place, turn in place the way that touches
@@ -37,6 +38,9 @@ from baselines.local_controllers.scan import Scan
 #: distance driven straight ahead after an alignment turn before the DWA decides again, m
 ADVANCE = 0.6
 
+#: an alignment turn is done when the heading is this close to the aligned one, rad
+ALIGNED = 0.02
+
 EscapeMode = Literal["turn", "blocked", "align", "advance", "yield", "stand", "force"]
 
 
@@ -60,8 +64,9 @@ class EscapeHost(Protocol):
         scan: Scan | None,
         *,
         body: bool = False,
+        span: float | None = None,
     ) -> NDArray[np.bool_]:
-        """Which turns in place are clear over their whole sweep."""
+        """Which turns in place are clear over their whole sweep (``span`` rad, or the default)."""
         ...
 
     def in_place(
@@ -96,8 +101,10 @@ class EscapeHost(Protocol):
         """The heading nearest ``bearing`` reachable by a clear turn with a clear drive ahead."""
         ...
 
-    def advance_speed(self, pose: Sequence[float], u: float, scan: Scan | None) -> float:
-        """The fastest admissible straight drive from the commanded speed ``u`` (0: none)."""
+    def advance_command(
+        self, pose: Sequence[float], u: float, scan: Scan | None
+    ) -> tuple[float, float]:
+        """The drive out of a tight spot from the commanded speed ``u`` ((0, 0): none)."""
         ...
 
 
@@ -211,24 +218,28 @@ class StallEscape:
                 self.mode = "yield" if self.rng.random() < self.yield_probability else "stand"
         if self.mode == "align":
             err = math.remainder(self.heading - pose[2], 2 * math.pi)
-            if abs(err) < 0.05 or (abs(err) < 0.15 and abs(w_c) < 0.1):
+            # aligned: a 0.6 m drive 0.05 rad off the checked heading ends 3 cm aside, more
+            # than a robot beside a shelf face has (the drive was checked at the heading)
+            if abs(err) < ALIGNED or (abs(err) < 2 * ALIGNED and abs(w_c) < 0.1):
                 self.mode, self.time, self.speed = "advance", ctrl.dt, 0.0
                 self.start = (float(pose[0]), float(pose[1]))
             else:
                 self.turn = 1.0 if err > 0 else -1.0
                 w = self.turn * _braked(rate, abs(err), ctrl)
-                if ctrl.turn_clear(pose, np.array([w]), None, body=True)[0]:
+                # the sweep that is left to the aligned heading (the braked turn stops there)
+                if ctrl.turn_clear(pose, np.array([w]), None, body=True, span=abs(err))[0]:
                     return ctrl.in_place(pose, w, r, n_ok, weights, "align")
                 self.mode = "yield"
         if self.mode == "advance":
-            u = self.speed = ctrl.advance_speed(pose, self.speed, scan)
+            u, w = ctrl.advance_command(pose, self.speed, scan)
+            self.speed = u
             driven = math.hypot(pose[0] - self.start[0], pose[1] - self.start[1])
             if u <= 0.0 or driven >= ADVANCE:
                 self.mode = None
                 ctrl.end_stall()
                 return None
             traj = np.vstack([[pose[0], pose[1]]] * 2)
-            ctrl.last = Decision(u, 0.0, traj, len(r), n_ok, weights, {}, "advance")
+            ctrl.last = Decision(u, w, traj, len(r), n_ok, weights, {}, "advance")
             return ctrl.last
         if self.mode == "force":  # the last resort: turn the way a dynamic obstacle is hit later
             spins = np.array([rate, -rate])
