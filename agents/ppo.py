@@ -412,7 +412,6 @@ class ACOPPOPolicy(PPOPolicy):
             self.shield.reset(context)
         if self.handover is not None:
             self.handover.reset(context.dt)
-        self._limits = context.robot.limits
         self._context = context
 
     def act(self, observation: Mapping[str, NDArray[np.float32]]) -> NDArray[np.float32]:
@@ -428,7 +427,7 @@ class ACOPPOPolicy(PPOPolicy):
         if self.base is not None:
             out = combine(self.base.last, action)
             if self.handover is not None:
-                lim = self._limits
+                lim = self._context.robot.limits
                 base_v = decode_action(self.base.last, lim)[0]
                 measured = float(observation["velocity"][0])
                 if self.handover.to_base(measured, base_v, decode_action(out, lim)[0]):
@@ -444,7 +443,7 @@ class ACOPPOPolicy(PPOPolicy):
     ) -> NDArray[np.float32]:
         """The action after the command shield (``shield``)."""
         assert self.shield is not None
-        lim = self._limits
+        lim = self._context.robot.limits
         pose = np.asarray(observation["pose"], dtype=np.float64)
         scan = self.base.scan if self.base is not None else None
         if scan is None:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -34,7 +35,7 @@ from baselines.local_controllers.scan import Scan, process_scan
 from baselines.local_controllers.shield import CommandShield
 from baselines.local_controllers.tracker import PurePursuitTracker
 from baselines.navigation_policy import speed_cap
-from baselines.registry import load_planner_config
+from baselines.registry import PlannerConfig, load_planner_config
 
 #: Features the residual base adds to the observation: its normalised (v, ω).
 N_BASE_FEATURES = 2
@@ -52,13 +53,8 @@ class TrackerBase:
     """
 
     def __init__(self, planner: str = "aco") -> None:
-        cfg = load_planner_config(planner)
-        if cfg.local_controller is None or cfg.local_controller.name != "tracker":
-            raise ConfigError(
-                f"residual base planner {planner!r} has no tracker local controller; "
-                "use a config with local_controller.name: tracker (aco)"
-            )
-        self.tracker = PurePursuitTracker(**cfg.local_controller.params)
+        cfg, params = _planner_with(planner, "tracker", "residual base", "aco")
+        self.tracker = PurePursuitTracker(**params)
         nav = cfg.navigation
         self.lookahead, self.local_path_length = nav.lookahead, nav.local_path_length
         self.corner_speed, self.corner_margin = nav.corner_speed, nav.corner_margin
@@ -117,13 +113,25 @@ def make_shield(planner: str = "aco_dwa") -> CommandShield:
     Raises:
         ConfigError: a planner config whose local controller is not the DWA.
     """
+    _, params = _planner_with(planner, "dwa", "shield", "aco_dwa")
+    return CommandShield(DynamicWindowController(**params))
+
+
+def _planner_with(
+    planner: str, controller: str, role: str, example: str
+) -> tuple[PlannerConfig, dict[str, Any]]:
+    """The planner config ``planner`` and the parameters of its ``controller`` local controller.
+
+    Raises:
+        ConfigError: it has another local controller (or none); ``example`` has the right one.
+    """
     cfg = load_planner_config(planner)
-    if cfg.local_controller is None or cfg.local_controller.name != "dwa":
+    if cfg.local_controller is None or cfg.local_controller.name != controller:
         raise ConfigError(
-            f"shield planner {planner!r} has no dwa local controller; "
-            "use a config with local_controller.name: dwa (aco_dwa)"
+            f"{role} planner {planner!r} has no {controller} local controller; "
+            f"use a config with local_controller.name: {controller} ({example})"
         )
-    return CommandShield(DynamicWindowController(**cfg.local_controller.params))
+    return cfg, dict(cfg.local_controller.params)
 
 
 class StallHandover:

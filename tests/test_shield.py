@@ -121,3 +121,13 @@ def test_the_shipped_aco_ppo_has_the_shield_and_handover_and_reaches_the_corner_
             break
     assert done, "the corner goal was not reached"
     assert pol.stats()["handovers"] >= 1
+
+
+def test_shield_and_base_need_the_right_local_controller():
+    """A shield on a tracker config, or a residual base on a DWA config, is a clear error."""
+    from agents.residual import TrackerBase
+
+    with pytest.raises(ConfigError, match=r"shield planner 'aco' has no dwa local controller"):
+        make_shield("aco")
+    with pytest.raises(ConfigError, match=r"base planner 'aco_dwa' has no tracker local"):
+        TrackerBase("aco_dwa")
