@@ -41,7 +41,7 @@ from acodwa_env.kinematics import DriveLimits, encode_action
 from acodwa_env.metrics import convergence_iteration
 from acodwa_env.policy import EpisodeContext
 from baselines.global_planners.base import GlobalPlanner, PlanResult
-from baselines.global_planners.postprocess import prune_line_of_sight
+from baselines.global_planners.postprocess import adjust_nodes, prune_line_of_sight
 from baselines.local_controllers.aco_weights import GapPheromoneWeights
 from baselines.local_controllers.objective import Decision
 from baselines.local_controllers.obstacles import ObstacleSource
@@ -184,6 +184,14 @@ class NavigationPolicy:
             planner's full budget (the paper's 800, whose convergence the evaluation reports).
             None: every plan uses the full budget. Needs a planner with an iteration budget
             (ACO ``n_iterations``, GA ``n_generations``).
+        adjust_threshold: eq (10) of the paper on the followed path: every interior node
+            whose static clearance is under this (m) is shifted along the clearance gradient,
+            at most half a cell per pass, three passes, a shift kept only when the node and
+            both its segments get no less clear
+            (:func:`~baselines.global_planners.postprocess.adjust_nodes`). On 1 m cells a path
+            in a 2 m aisle runs along one of its two cell columns, 0.5 m from a shelf face; the
+            adjustment moves it to the aisle's middle. None: the nodes stay at cell centres.
+            Plan statistics (length, turns) describe the planner's own path.
     """
 
     def __init__(
@@ -212,6 +220,7 @@ class NavigationPolicy:
         gap_kappa: float = 0.5,
         gap_radius: float = 3.0,
         replan_iterations: int | None = None,
+        adjust_threshold: float | None = None,
     ) -> None:
         if lookahead <= 0 or replan_block_time <= 0:
             raise ConfigError(f"lookahead and replan_block_time must be > 0, got {lookahead}")
@@ -234,6 +243,9 @@ class NavigationPolicy:
         self.corner_speed, self.corner_margin = corner_speed, corner_margin
         self.on_unreachable = on_unreachable
         self.regulated, self.prune_margin = regulated, prune_margin
+        if adjust_threshold is not None and not adjust_threshold > 0:
+            raise ConfigError(f"adjust_threshold must be > 0 m or None, got {adjust_threshold!r}")
+        self.adjust_threshold = adjust_threshold
         if global_gap_heuristic and not hasattr(global_planner, "heuristic_weight"):
             raise ConfigError("global_gap_heuristic needs the ACO global planner")
         self.global_gap_heuristic, self.gap_kappa = global_gap_heuristic, gap_kappa
@@ -329,6 +341,9 @@ class NavigationPolicy:
             return
         pts = np.asarray(result.points, dtype=np.float64).copy()
         pts[-1] = self.goal  # the goal itself, not its cell centre
+        if self.adjust_threshold is not None:  # eq (10), start and goal fixed
+            shift = 0.5 * self.grid.resolution
+            pts = adjust_nodes(pts, self.field, threshold=self.adjust_threshold, max_shift=shift)
         if self.prune_margin is not None:
             pts = prune_line_of_sight(pts, self.field, margin=self.prune_margin)
         self.path = pts

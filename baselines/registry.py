@@ -88,6 +88,9 @@ class NavigationSpec(FrozenConfig):
     replan_iterations: int | None = Field(
         None, ge=1, description="iterations of every global plan after the first; None: full"
     )
+    adjust_threshold: float | None = Field(
+        None, gt=0, description="eq (10): shift path nodes clearer than this from shelves, m"
+    )
 
 
 class CheckpointSpec(FrozenConfig):

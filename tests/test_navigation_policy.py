@@ -319,3 +319,26 @@ def test_four_robots_crossing(name):
     print(f"{name}: arrived={sorted(arrived)} collisions={collisions}")
     if name in RESOLVING:
         assert len(arrived) >= 3, f"{name}: only {sorted(arrived)} arrived"
+
+
+def test_eq10_node_adjustment_moves_an_aisle_path_to_the_middle():
+    """A 2 m aisle of 1 m cells: the path runs along one cell column, 0.5 m from a shelf face;
+    eq (10) (``navigation.adjust_threshold``) shifts its interior nodes to the aisle's middle."""
+    occ = np.zeros((12, 6), dtype=bool)
+    occ[:, :2] = True
+    occ[:, 4:] = True  # shelves on both sides of the aisle x in [2, 4]
+    occ[0, :] = occ[-1, :] = False
+    ctx = make_context(occ, start=(2.5, 0.5, math.pi / 2), goal=(2.5, 11.5))
+    plain = make_policy("astar_dwa", **{"navigation.adjust_threshold": None})
+    plain.reset(ctx, seed=0)
+    adjusted = make_policy("astar_dwa", **{"navigation.adjust_threshold": 1.0})
+    adjusted.reset(ctx, seed=0)
+    inside = (plain.path[:, 1] > 2.0) & (plain.path[:, 1] < 10.0)
+    assert np.allclose(plain.path[inside, 0] % 1.0, 0.5)  # cell centres, off the middle
+    mid = (adjusted.path[:, 1] > 2.0) & (adjusted.path[:, 1] < 10.0)
+    assert mid.sum() >= 5
+    assert np.abs(adjusted.path[mid, 0] - 3.0).max() <= 0.1
+    assert adjusted.path[0] == pytest.approx(plain.path[0])  # start and goal stay
+    assert adjusted.path[-1] == pytest.approx(plain.path[-1])
+    with pytest.raises(ConfigError, match="adjust_threshold"):
+        make_policy("astar_dwa", **{"navigation.adjust_threshold": -1.0})
