@@ -335,6 +335,11 @@ def main(argv: list[str] | None = None) -> int:
     workers = [int(x) for x in args.workers.split(",")]
     if len(workers) == 1 or args.crossing:
         workers = workers[:1] * len(robots)
+    if len(workers) != len(robots):
+        ap.error(
+            f"--workers {args.workers} gives {len(workers)} counts for {len(robots)} fleet "
+            f"sizes (--robots {args.robots}): give one count, or one per fleet size"
+        )
     seeds = _parse_seeds(args.seeds)
     over = {k: yaml.safe_load(v) for k, v in (kv.split("=", 1) for kv in args.set)}
     jobs = [
