@@ -514,3 +514,65 @@ def test_a_robot_beside_a_waiting_worker_manoeuvres_past_it():
     assert pol.manoeuvres >= 1
     assert events == 0 and touched == 0
     assert reached is not None and reached < 300  # 30 s
+
+
+def test_a_robot_whose_corner_nearly_touches_a_waiting_worker_manoeuvres_away():
+    """A worker stands 3 mm off the robot's front corner, in its lane, waiting for the robot.
+
+    The worker walks across the robot's front, so it waits while the robot stands there (as on
+    tuning layouts ``generated:6`` and ``generated:10``). The lidar hits the worker every 9 cm;
+    the nearest hit lay just ahead of the corner, so every turn, even the one that moves the
+    corner away from the worker, came closer to that hit and was refused, no manoeuvre was
+    found, and the robot stood in ``worker_stop`` for the whole episode. With the chords
+    between neighbouring hits it turns away, drives past the worker and reaches its goal.
+    """
+    import acodwa_env
+    from acodwa_env.kinematics import encode_action
+    from baselines.registry import make_policy
+
+    env = acodwa_env.parallel_env(
+        "small_open", n_robots=1, fleet_channel=True, max_cycles=400,
+        obstacles={"n_workers": 1, "worker_speed": 0.8},
+        tasks={"starts": [(2.5, 5.5, 0.0)], "goals": [(8.5, 5.5)]},
+    )  # fmt: skip
+    env.reset(seed=0)
+    worker = env.unwrapped.world.obstacles[0]
+    worker.body.position = (2.9521, 5.0185)  # 3 mm off the front right corner
+    worker.waypoints = [(2.71, 5.24), (2.71, 5.74), (2.71, 6.24)]  # across the robot's front
+    context = env.unwrapped.episode_context("robot_0")
+    obs, *_ = env.step({"robot_0": encode_action(0.0, 0.0, context.robot.limits)})  # it sees it
+    pol = make_policy("fleet_prioritized")
+    pol.reset(context, seed=0)
+    events, touched, reached = 0, 0, None
+    for step in range(300):
+        if not env.agents:
+            break
+        obs, _, _, _, infos = env.step({"robot_0": pol.act(obs["robot_0"])})
+        info = infos["robot_0"]
+        events += int(info["collisions_robot"]) + int(info["collisions_static"])
+        touched += int(info["collisions_obstacle"])
+        if reached is None and info["tasks_completed"] >= 1:
+            reached = step
+    assert pol.manoeuvres >= 1
+    assert events == 0 and touched == 0
+    assert reached is not None and reached < 200  # 20 s
+
+
+def test_a_claimed_cell_out_of_reach_is_a_hold_even_with_the_cell_after_it_refused():
+    """Held short of a cell it has claimed, the robot manoeuvres though the next one is refused.
+
+    Two robots placed 0.7 m apart diagonally held each other's turns (tuning layout
+    ``generated:15``, 16 robots): one was held from its claimed cell ahead, and the cell after it
+    was the other's; that counted as a dependency wait, it never manoeuvred, and neither moved
+    for the whole episode. A refused cell with nothing claimed before it stays a wait.
+    """
+    pol = _one_robot((2.5, 5.5, 0.0), (8.5, 5.5))
+    pose = np.array([2.5, 5.5, 0.0])
+    assert len(pol.route) > 1  # it has claimed cells ahead
+    pol.phase, pol._held_target = "turn_guard", np.array([3.5, 5.5])
+    pol._watch_hold(pose, 0.0, refused=True)
+    assert pol._held_run == 1
+    del pol.route[1:]  # on its stop point, waiting for the next cell
+    pol._held_target = np.array([3.5, 5.5])
+    pol._watch_hold(pose, 0.0, refused=True)
+    assert pol._held_run == 0

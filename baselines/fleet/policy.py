@@ -271,6 +271,8 @@ class FleetPolicy:
         self.phase_steps: dict[str, int] = {}
         angles = np.asarray(context.ray_angles, dtype=np.float64)
         self._cos, self._sin = np.cos(angles), np.sin(angles)
+        #: the angle between neighbouring rays (the smallest), rad
+        self._ray_step = float(np.min(np.abs(np.diff(angles)))) if len(angles) > 1 else math.pi
         self._lane_half_width = 0.5 * context.robot.width + 0.05  # the lane of the worker stop
         self._half_length, self._half_width = 0.5 * context.robot.length, 0.5 * context.robot.width
         self._pose = np.array(context.start, dtype=np.float64)
@@ -508,11 +510,17 @@ class FleetPolicy:
 
         Held: stopped in ``turn_guard`` (its turn would sweep into a neighbour's footprint, and
         it cannot creep) or in ``worker_stop`` (a worker in its lane), while its next cell is
-        granted (a refused cell is a dependency wait, not a hold). After ``HOLD_STEPS`` held
+        granted or it has claimed a cell ahead that it cannot reach (a refused cell with nothing
+        claimed before it is a dependency wait, not a hold: the robot stands on its stop point).
+        Two robots placed 0.7 m apart diagonally can hold each other's turns while the one that
+        could manoeuvre away has its claimed cell ahead and the cell after it refused (it waits
+        for the other's cell). After ``HOLD_STEPS`` held
         and standing still it plans a manoeuvre (:meth:`_plan_manoeuvre`), and again every
         ``HOLD_RETRY`` steps while none is found.
         """
-        held = self._held_target is not None and not refused
+        # a refused cell further on: held all the same if a claimed cell ahead is out of reach
+        granted = not refused or len(self.route) > 1
+        held = self._held_target is not None and granted
         held = held and self.phase in ("turn_guard", "worker_stop")
         self._held_run = self._held_run + 1 if held else 0
         if self._held_run < HOLD_STEPS or (self._held_run - HOLD_STEPS) % HOLD_RETRY:
@@ -718,12 +726,17 @@ class FleetPolicy:
         """The lidar hits within ``radius`` that are neither shelves nor robots, (n, 2) points.
 
         As in :meth:`_worker_within`: a hit counts where the point 2 cm beyond it is free on
-        the floor plan and more than 5 cm from every other robot's published footprint.
+        the floor plan and more than 5 cm from every other robot's published footprint. Two
+        hits of neighbouring rays less than ``WORKER_CHORD`` apart lie on one body: the chord
+        between them is added, a point every centimetre. The 32 rays are 11° apart: a worker
+        0.45 m away is hit every 9 cm, and a footprint corner that touched one measured 1.1-1.4
+        cm to the nearest hit; a turn that moved the corner away from the worker came closer
+        to a hit just ahead of it, and was refused, as was every other manoeuvre.
         """
         near = np.flatnonzero(self._lidar < radius)
         c, s = math.cos(pose[2]), math.sin(pose[2])
         robots = self._robot_poses()
-        out = []
+        hits: dict[int, tuple[float, float]] = {}
         for i in near:
             dx, dy = c * self._cos[i] - s * self._sin[i], s * self._cos[i] + c * self._sin[i]
             r = float(self._lidar[i])
@@ -731,8 +744,25 @@ class FleetPolicy:
             if not self.floor.is_free(self.floor.world_to_cell(float(bx), float(by))):
                 continue  # a shelf
             if self._robot_gap(robots, float(bx), float(by)) > 0.05:
-                out.append((pose[0] + r * dx, pose[1] + r * dy))
+                hits[int(i)] = (pose[0] + r * dx, pose[1] + r * dy)
+        out = list(hits.values())
+        n = len(self._cos)
+        for ray, a in hits.items():
+            b = hits.get((ray + 1) % n)
+            if b is None or self._ray_gap(ray, (ray + 1) % n) > 1.5 * self._ray_step:
+                continue
+            length = math.hypot(b[0] - a[0], b[1] - a[1])
+            if length < WORKER_CHORD:
+                u = np.linspace(0.0, 1.0, int(length / 0.01) + 2)[1:-1]
+                out += [(a[0] + k * (b[0] - a[0]), a[1] + k * (b[1] - a[1])) for k in u]
         return np.array(out, dtype=np.float64).reshape(-1, 2)
+
+    def _ray_gap(self, i: int, j: int) -> float:
+        """The angle between rays ``i`` and ``j``, rad."""
+        return abs(math.atan2(
+            self._sin[j] * self._cos[i] - self._cos[j] * self._sin[i],
+            self._cos[j] * self._cos[i] + self._sin[j] * self._sin[i],
+        ))  # fmt: skip
 
     def _cells_held(self, pose: NDArray[np.float64]) -> set[Cell]:
         """The cells a manoeuvre may use: those the robot covers, claims or reaches into.
@@ -1227,6 +1257,9 @@ SHELF_CLEARANCE = 0.005
 CREEP_SPEED, CREEP_LOOK = 0.2, 0.15
 #: The least gap a manoeuvre keeps to a worker seen on the lidar, m.
 WORKER_CLEARANCE = 0.05
+#: Two hits of neighbouring lidar rays closer than this lie on one worker (the chord between
+#: them is part of it), m.
+WORKER_CHORD = 0.3
 #: Control steps held by its own body (a turn or a lane) before a robot manoeuvres; then every
 #: ``HOLD_RETRY`` steps while no manoeuvre is found.
 HOLD_STEPS, HOLD_RETRY = 30, 20
