@@ -304,6 +304,31 @@ def test_policies_warm_up_once_per_process_outside_timed_episodes(tmp_path, monk
     assert set(meta["runs"][-1]["warm_up_s"]) == {"aco_dwa", "aco"}
 
 
+def test_warm_ups_take_turns_on_the_compile_lock(monkeypatch):
+    """A warm-up waits while another process holds the lock, and releases it when done."""
+    import tempfile
+    import threading
+
+    from filelock import FileLock
+
+    from baselines.evaluation import runner
+
+    monkeypatch.setattr(runner, "_WARMED", {})
+    path = Path(tempfile.gettempdir()) / f"acodwa-numba-{runner._ROOT_KEY}.lock"
+    other = FileLock(path, thread_local=False)
+    other.acquire()
+    task = EpisodeTask("open", TINY_ENV, PolicySpec(spec="test_evaluation:TracingPolicy"), 7)
+    done = threading.Event()
+    worker = threading.Thread(target=lambda: (runner.warm_up_policy(task), done.set()))
+    worker.start()
+    assert not done.wait(0.5), "the warm-up ran while the lock was held elsewhere"
+    other.release()
+    assert done.wait(30), "the warm-up did not run after the lock was released"
+    worker.join()
+    with FileLock(path, timeout=0):  # raises Timeout if the warm-up kept the lock
+        pass
+
+
 def test_near_misses_use_the_env_threshold():
     def near(distance):
         env = TINY_ENV | {"physics": {"near_miss_distance": distance}}

@@ -18,8 +18,10 @@ import importlib
 import multiprocessing as mp
 import re
 import sys
+import tempfile
 import time
 import traceback
+import zlib
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
@@ -27,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from filelock import FileLock
 
 from acodwa_env.config import load_config
 from acodwa_env.policy import DrawsOverlay, ReportsStats, agent_seed
@@ -80,6 +83,8 @@ class EpisodeResult:
 
 #: Policy labels already warmed up in this process, with the seconds the warm-up took.
 _WARMED: dict[str, float] = {}
+#: This checkout's key in the name of the warm-up lock (numba caches next to the sources).
+_ROOT_KEY = zlib.crc32(str(Path(__file__).resolve().parents[2]).encode())
 
 
 def warm_up_policy(task: EpisodeTask) -> float:
@@ -88,7 +93,9 @@ def warm_up_policy(task: EpisodeTask) -> float:
     The numba kernels of the planners compile (or load from numba's on-disk cache) on their
     first call in a process. This runs one robot of the task's own scenario for a few steps the
     first time a policy label is met in this process, so that ``plan_time_ms`` and
-    ``step_time_mean_ms`` of the episodes measure planning, not compilation.
+    ``step_time_mean_ms`` of the episodes measure planning, not compilation. Warm-ups of the
+    workers run one at a time (a file lock in the temporary folder), so that only one process
+    writes a kernel's cache and the others load it.
 
     Returns:
         The warm-up's wall seconds (0.0 if the label was already warm here). A failing warm-up
@@ -98,7 +105,12 @@ def warm_up_policy(task: EpisodeTask) -> float:
         return 0.0
     t0 = time.perf_counter()
     env = None
+    # one process at a time: numba writes its on-disk cache without a lock, and two workers
+    # compiling the same kernels at once can leave a cache that crashes the next process to
+    # load it (a caller's cached code linked against another process's callee)
+    lock = FileLock(Path(tempfile.gettempdir()) / f"acodwa-numba-{_ROOT_KEY}.lock")
     try:
+        lock.acquire()
         cfg = load_config(task.env_config, {"n_robots": 1, "max_cycles": 3})
         env = make_env(task.env_entry_point, cfg)
         obs, _ = env.reset(seed=task.seed)
@@ -112,6 +124,8 @@ def warm_up_policy(task: EpisodeTask) -> float:
         if env is not None:
             with contextlib.suppress(Exception):
                 env.close()
+        if lock.is_locked:
+            lock.release()
     _WARMED[task.policy.name] = time.perf_counter() - t0
     return _WARMED[task.policy.name]
 
