@@ -556,12 +556,7 @@ class FleetPolicy:
         workers = self._worker_points(pose, 2.0)
         gaps = self._gaps(pose[None], robots, workers)
         floors = (min(TURN_CLEARANCE, gaps[0]) - 1e-3, min(WORKER_CLEARANCE, gaps[1]) - 1e-3)
-        taken = {
-            tuple(k)
-            for agent, m in self.channel.read().items()
-            if agent != self.context.agent
-            for k in m["cells"]
-        }
+        taken = self._cells_of_others()
         mine = self._cells_held(pose)
         n_turn = int(math.pi / MANOEUVRE_TURN_STEP)
         n_run = round(MANOEUVRE_RUN / MANOEUVRE_RUN_STEP)
@@ -764,6 +759,15 @@ class FleetPolicy:
             self._cos[j] * self._cos[i] + self._sin[j] * self._sin[i],
         ))  # fmt: skip
 
+    def _cells_of_others(self) -> set[tuple[Any, ...]]:
+        """The cells the other robots publish on the fleet channel (covered and claimed)."""
+        return {
+            tuple(k)
+            for agent, m in self.channel.read().items()
+            if agent != self.context.agent
+            for k in m["cells"]
+        }
+
     def _cells_held(self, pose: NDArray[np.float64]) -> set[Cell]:
         """The cells a manoeuvre may use: those the robot covers, claims or reaches into.
 
@@ -822,12 +826,7 @@ class FleetPolicy:
         if abs(along) < 0.02:
             self._manoeuvre_stage = 2
             return self._command(0.0, 0.0)
-        taken = {
-            tuple(k)
-            for agent, m in self.channel.read().items()
-            if agent != self.context.agent
-            for k in m["cells"]
-        }
+        taken = self._cells_of_others()
         mine = self._cells_held(pose)
         u = np.linspace(0.0, along, max(2, int(abs(along) / 0.025) + 2))
         poses = np.c_[pose[0] + u * c, pose[1] + u * s, np.full_like(u, pose[2])]
@@ -905,12 +904,7 @@ class FleetPolicy:
             return False
         hl, hw = self._half_length, self._half_width
         others = self._robot_poses(pose, within=2.0)
-        taken = {
-            tuple(k)
-            for agent, m in self.channel.read().items()
-            if agent != self.context.agent
-            for k in m["cells"]
-        }
+        taken = self._cells_of_others()
         mine = set(self._covered) | {cell for cell, _ in self.route}
         # the lidar: nothing in the lane just ahead but the robots (they are checked below)
         x = self._lidar * self._cos
