@@ -501,16 +501,7 @@ def test_a_robot_beside_a_waiting_worker_manoeuvres_past_it():
     worker.waypoints = [(2.6, 9.5)]  # walking across the robot: it waits while the robot is there
     pol = make_policy("fleet_prioritized")
     pol.reset(env.unwrapped.episode_context("robot_0"), seed=0)
-    events, touched, reached = 0, 0, None
-    for step in range(400):
-        if not env.agents:
-            break
-        obs, _, _, _, infos = env.step({"robot_0": pol.act(obs["robot_0"])})
-        info = infos["robot_0"]
-        events += int(info["collisions_robot"]) + int(info["collisions_static"])
-        touched += int(info["collisions_obstacle"])
-        if reached is None and info["tasks_completed"] >= 1:
-            reached = step
+    events, touched, reached = _drive_alone(env, pol, obs, 400)
     assert pol.manoeuvres >= 1
     assert events == 0 and touched == 0
     assert reached is not None and reached < 300  # 30 s
@@ -543,16 +534,7 @@ def test_a_robot_whose_corner_nearly_touches_a_waiting_worker_manoeuvres_away():
     obs, *_ = env.step({"robot_0": encode_action(0.0, 0.0, context.robot.limits)})  # it sees it
     pol = make_policy("fleet_prioritized")
     pol.reset(context, seed=0)
-    events, touched, reached = 0, 0, None
-    for step in range(300):
-        if not env.agents:
-            break
-        obs, _, _, _, infos = env.step({"robot_0": pol.act(obs["robot_0"])})
-        info = infos["robot_0"]
-        events += int(info["collisions_robot"]) + int(info["collisions_static"])
-        touched += int(info["collisions_obstacle"])
-        if reached is None and info["tasks_completed"] >= 1:
-            reached = step
+    events, touched, reached = _drive_alone(env, pol, obs, 300)
     assert pol.manoeuvres >= 1
     assert events == 0 and touched == 0
     assert reached is not None and reached < 200  # 20 s
@@ -576,3 +558,18 @@ def test_a_claimed_cell_out_of_reach_is_a_hold_even_with_the_cell_after_it_refus
     pol._held_target = np.array([3.5, 5.5])
     pol._watch_hold(pose, 0.0, refused=True)
     assert pol._held_run == 0
+
+
+def _drive_alone(env, pol, obs, steps: int) -> tuple[int, int, int | None]:
+    """Runs ``robot_0`` under ``pol``: its shelf/robot events, worker events, and arrival step."""
+    events, touched, reached = 0, 0, None
+    for step in range(steps):
+        if not env.agents:
+            break
+        obs, _, _, _, infos = env.step({"robot_0": pol.act(obs["robot_0"])})
+        info = infos["robot_0"]
+        events += int(info["collisions_robot"]) + int(info["collisions_static"])
+        touched += int(info["collisions_obstacle"])
+        if reached is None and info["tasks_completed"] >= 1:
+            reached = step
+    return events, touched, reached
