@@ -129,6 +129,14 @@ class ObstacleConfig(FrozenConfig):
         description="random_waypoints: walk A* routes to random free cells; patrol: back and "
         "forth between two random free cells",
     )
+    patience: float | None = Field(
+        5.0,
+        gt=0,
+        le=3600,
+        description="seconds a worker or cart waits for a robot standing in its way before it "
+        "takes another route (one whose first leg no robot blocks); null: it waits as long as "
+        "the robot stands there",
+    )
 
 
 class TaskConfig(FrozenConfig):

@@ -253,7 +253,7 @@ def _worker_standoff(steps):
 
     env = acodwa_env.parallel_env(
         "small_open", n_robots=1, fleet_channel=True, max_cycles=steps,
-        obstacles={"n_workers": 1, "worker_speed": 0.8},
+        obstacles={"n_workers": 1, "worker_speed": 0.8, "patience": None},
         tasks={"starts": [(2.15, 5.5, 0.0)], "goals": [(8.5, 5.5)]},
     )  # fmt: skip
     obs, _ = env.reset(seed=0)
@@ -492,7 +492,7 @@ def test_a_robot_beside_a_waiting_worker_manoeuvres_past_it():
 
     env = acodwa_env.parallel_env(
         "small_open", n_robots=1, fleet_channel=True, max_cycles=400,
-        obstacles={"n_workers": 1, "worker_speed": 0.8},
+        obstacles={"n_workers": 1, "worker_speed": 0.8, "patience": None},
         tasks={"starts": [(2.5, 5.5, 0.0)], "goals": [(8.5, 5.5)]},
     )  # fmt: skip
     obs, _ = env.reset(seed=0)
@@ -523,7 +523,7 @@ def test_a_robot_whose_corner_nearly_touches_a_waiting_worker_manoeuvres_away():
 
     env = acodwa_env.parallel_env(
         "small_open", n_robots=1, fleet_channel=True, max_cycles=400,
-        obstacles={"n_workers": 1, "worker_speed": 0.8},
+        obstacles={"n_workers": 1, "worker_speed": 0.8, "patience": None},
         tasks={"starts": [(2.5, 5.5, 0.0)], "goals": [(8.5, 5.5)]},
     )  # fmt: skip
     env.reset(seed=0)

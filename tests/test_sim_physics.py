@@ -199,3 +199,40 @@ def test_finished_robots_mode(mode):
     assert env.agents == ["robot_1"]
     bodies = env.world.bodies(env.world.poses())
     assert (0 in bodies[:, 6]) == (mode == "obstacle")
+
+
+def _worker_before_a_standing_robot(patience: float | None) -> tuple[list[float], int]:
+    """A worker walks at a robot that stands still; its distance to the robot per step, events."""
+    env = acodwa_env.parallel_env(
+        layout="open_10x10", n_robots=1, max_cycles=200,
+        obstacles={"n_workers": 1, "patience": patience},
+        tasks={"starts": [(5.5, 5.5, 0.0)], "goals": [(1.5, 1.5)], "min_distance": 0.0},
+    )  # fmt: skip
+    env.reset(seed=0)
+    worker = env.world.obstacles[0]
+    worker.body.position = (8.5, 5.5)
+    worker.waypoints = [(1.5, 5.5)]  # straight through the robot
+    stand = encode_action(0.0, 0.0, env.config.robot.limits)
+    dist, events = [], 0
+    for _ in range(150):
+        _, _, _, _, info = env.step({"robot_0": stand})
+        events += info["robot_0"]["collisions_obstacle"]
+        x, y = worker.body.position
+        dist.append(math.hypot(x - 5.5, y - 5.5))
+    return dist, events
+
+
+def test_a_worker_waits_for_a_standing_robot_then_walks_another_way():
+    """Patience: a worker stops before a robot in its way and, after ``patience`` s, leaves.
+
+    Without it (None) worker and robot stand face to face for the whole 15 s.
+    """
+    waits, events = _worker_before_a_standing_robot(None)
+    assert events == 0
+    assert max(waits[40:]) - min(waits[40:]) < 1e-9  # it stands for good
+    assert 0.9 < waits[-1] < 1.2  # at its stopping distance
+    leaves, events = _worker_before_a_standing_robot(2.0)
+    assert events == 0
+    assert min(leaves) > 0.6  # it walks round the robot, not into it (0.5 m: its side)
+    assert leaves[:30] == waits[:30]  # the same until the patience runs out
+    assert max(leaves[60:]) > waits[-1] + 1.0  # then it walks away

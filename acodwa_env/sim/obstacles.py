@@ -3,7 +3,9 @@
 They are kinematic pymunk bodies following scripted routes along the aisles: either A* routes to
 random free cells (``random_waypoints``) or back and forth between two cells (``patrol``).
 A worker waits while a robot stands within its stopping distance ahead, as a person would, so it
-never shoves a robot into a shelf.
+never shoves a robot into a shelf; after ``patience`` seconds of waiting it walks another way (a
+new route whose first leg no robot blocks), as a person would rather than stand before a robot
+that cannot reverse for ever (docs/environment.md, "Workers and carts").
 """
 
 from __future__ import annotations
@@ -21,6 +23,9 @@ from acodwa_env.sim.robot import OBSTACLE
 #: Highest turning rate of a cart, rad/s (its heading follows its route smoothly).
 CART_TURN_RATE = 1.5
 
+#: Random goals drawn for a new route when the patience runs out (the first unblocked is taken).
+REROUTE_TRIES = 8
+
 
 class MovingObstacle:
     """A worker or a cart on a scripted route.
@@ -34,6 +39,9 @@ class MovingObstacle:
         speed: walking speed, m/s.
         route: ``"random_waypoints"`` or ``"patrol"``.
         rng: the obstacle's random stream (route choice).
+        dt: the control period at which :meth:`update` is called, s.
+        patience: seconds of waiting for a robot before it walks another way (None: it waits
+            for as long as the robot stands there).
     """
 
     def __init__(
@@ -46,8 +54,12 @@ class MovingObstacle:
         speed: float,
         route: str,
         rng: np.random.Generator,
+        dt: float = 0.1,
+        patience: float | None = None,
     ) -> None:
         self.grid = grid
+        self.dt, self.patience = dt, patience
+        self.waited = 0.0  # seconds of the current wait for a robot
         self.kind = kind
         self.half_length, self.half_width = size
         self.speed = speed
@@ -117,18 +129,60 @@ class MovingObstacle:
             if abs(err) > 0.3:
                 self.body.velocity = (0.0, 0.0)
                 return
-        if len(robot_xy):
-            rel = robot_xy - np.array([px, py])
-            ahead = rel @ np.array([ux, uy])
-            lateral = np.abs(rel @ np.array([-uy, ux]))
-            stop = self.half_length + robot_radius + 0.4
-            blocked = (ahead > 0) & (ahead < stop) & (lateral < self.half_width + robot_radius)
-            if blocked.any():
-                self.body.velocity = (0.0, 0.0)
-                self.body.angular_velocity = 0.0
+        if self._blocked(robot_xy, robot_radius, ux, uy):
+            self.waited += self.dt
+            if (
+                self.patience is not None
+                and self.waited >= self.patience
+                and self._reroute(robot_xy, robot_radius)
+            ):
+                self.waited = 0.0
+                self.update(robot_xy, robot_radius)
                 return
+            self.body.velocity = (0.0, 0.0)
+            self.body.angular_velocity = 0.0
+            return
+        self.waited = 0.0
         v = min(self.speed, dist / 0.1)
         self.body.velocity = (ux * v, uy * v)
+
+    def _blocked(
+        self, robot_xy: NDArray[np.float64], robot_radius: float, ux: float, uy: float
+    ) -> bool:
+        """Whether a robot stands within the stopping distance ahead along (ux, uy)."""
+        if not len(robot_xy):
+            return False
+        px, py = self.body.position
+        rel = robot_xy - np.array([px, py])
+        ahead = rel @ np.array([ux, uy])
+        lateral = np.abs(rel @ np.array([-uy, ux]))
+        stop = self.half_length + robot_radius + 0.4
+        blocked = (ahead > 0) & (ahead < stop) & (lateral < self.half_width + robot_radius)
+        return bool(blocked.any())
+
+    def _reroute(self, robot_xy: NDArray[np.float64], robot_radius: float) -> bool:
+        """A new route whose first leg no robot blocks (``REROUTE_TRIES`` random goals).
+
+        Returns whether one was found; otherwise the current route stays and the worker waits.
+        """
+        here = self.grid.world_to_cell(*self.body.position)
+        px, py = self.body.position
+        for _ in range(REROUTE_TRIES):
+            goal = self._random_cell()
+            try:
+                cells, _ = self.grid.astar(here, goal)
+            except PlanningError:
+                continue
+            points = [self.grid.cell_to_world(c) for c in cells[1:]]
+            # the first waypoint that is not where the worker stands sets the direction
+            lead = next((q for q in points if math.hypot(q[0] - px, q[1] - py) >= 0.05), None)
+            if lead is None:
+                continue
+            d = math.hypot(lead[0] - px, lead[1] - py)
+            if not self._blocked(robot_xy, robot_radius, (lead[0] - px) / d, (lead[1] - py) / d):
+                self.waypoints = points  # a patrol resumes towards its end from that goal
+                return True
+        return False
 
     def row(self) -> tuple[float, float, float, float, float, float, float]:
         """The body as a lidar/clearance row (x, y, theta, half_length, half_width, kind, owner)."""

@@ -121,7 +121,9 @@ class World:
             else:
                 kind, size, speed = "cart", (ob.cart_length / 2, ob.cart_width / 2), ob.cart_speed
             self.obstacles.append(
-                MovingObstacle(space, grid, cell, kind, size, speed, ob.route, sub)
+                MovingObstacle(
+                    space, grid, cell, kind, size, speed, ob.route, sub, phys.dt, ob.patience
+                )
             )
         self.angles = ray_angles(config.lidar.n_rays, config.lidar.fov)
         self.field = field if field is not None else grid.signed_distance_field(0.05)
