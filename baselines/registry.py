@@ -89,7 +89,7 @@ class NavigationSpec(FrozenConfig):
         None, ge=1, description="iterations of every global plan after the first; None: full"
     )
     adjust_threshold: float | None = Field(
-        None, gt=0, description="eq (10): shift path nodes clearer than this from shelves, m"
+        None, gt=0, description="eq (10): shift path nodes less clear than this from shelves, m"
     )
 
 
