@@ -152,6 +152,22 @@ class OccupancyGrid:
         clearance = (dist_cells - 0.5) * self.resolution
         return OccupancyGrid(self.occupied | (clearance < radius), self.resolution, self.origin)
 
+    def with_blocked(self, points: ArrayLike, keep: tuple[Cell, ...] = ()) -> OccupancyGrid:
+        """Grid in which the cells under the world ``points`` (n, 2) are blocked as well.
+
+        A replan around what the sensors see blocks the cells of the seen points; cells in
+        ``keep`` (the robot's start and goal cells) and points outside the grid stay as they are.
+
+        Returns:
+            A new grid; the original is unchanged.
+        """
+        occ = self.occupied.copy()
+        for x, y in np.asarray(points, dtype=np.float64).reshape(-1, 2):
+            c = self.world_to_cell(float(x), float(y))
+            if self.in_bounds(c) and c not in keep:
+                occ[c[1], c[0]] = True
+        return OccupancyGrid(occ, self.resolution, self.origin)
+
     def distance_field(self, resolution: float = 0.05) -> DistanceField:
         """Exact-ish Euclidean clearance field to shelves and the map boundary.
 

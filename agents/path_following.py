@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from acodwa_env.errors import ConfigError, PlanningError
-from acodwa_env.grid import Cell, OccupancyGrid
+from acodwa_env.grid import Cell
 from acodwa_env.policy import EpisodeContext
 from baselines.global_planners.base import GlobalPlanner
 from baselines.local_controllers.scan import process_scan, static_distance_field
@@ -133,12 +133,7 @@ class PathFollower:
         assert self.context is not None
         key = (self.key, self.context.layout.name, start, goal)
         if blocked is not None and blocked.size:
-            occ = grid.occupied.copy()
-            for x, y in blocked:
-                c = grid.world_to_cell(float(x), float(y))
-                if grid.in_bounds(c) and c not in (start, goal):
-                    occ[c[1], c[0]] = True
-            grid = OccupancyGrid(occ, grid.resolution, grid.origin)
+            grid = grid.with_blocked(blocked, keep=(start, goal))
         elif self.cache and key in _PLAN_CACHE:
             self.n_cache_hits += 1
             self._set_path(_PLAN_CACHE[key].copy())

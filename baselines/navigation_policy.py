@@ -319,12 +319,7 @@ class NavigationPolicy:
         start = nearest_free(grid, grid.world_to_cell(*position))
         goal = nearest_free(grid, grid.world_to_cell(*self.goal))
         if blocked is not None and blocked.size:
-            occ = grid.occupied.copy()
-            for x, y in blocked:
-                c = grid.world_to_cell(float(x), float(y))
-                if grid.in_bounds(c) and c not in (start, goal):
-                    occ[c[1], c[0]] = True
-            grid = OccupancyGrid(occ, grid.resolution, grid.origin)
+            grid = grid.with_blocked(blocked, keep=(start, goal))
         try:
             result = self._run_planner(grid, start, goal, first=reason == "reset")
         except PlanningError as exc:

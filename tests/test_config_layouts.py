@@ -213,3 +213,15 @@ def test_import_rules():
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_with_blocked_blocks_the_cells_of_seen_points_but_keeps_start_and_goal():
+    from acodwa_env.grid import OccupancyGrid
+
+    grid = OccupancyGrid(np.zeros((3, 4), bool), 1.0, (0.0, 0.0))
+    pts = [(1.5, 0.5), (2.2, 1.9), (0.5, 0.5), (9.0, 9.0)]  # the third is kept, the last outside
+    out = grid.with_blocked(pts, keep=((0, 0),))
+    assert sorted(zip(*np.nonzero(out.occupied.T), strict=True)) == [(1, 0), (2, 1)]
+    assert not grid.occupied.any()  # the original is unchanged
+    assert out.resolution == grid.resolution and out.origin == grid.origin
+    assert not grid.with_blocked(np.zeros((0, 2))).occupied.any()
