@@ -22,7 +22,7 @@ from acodwa_env.layouts import Layout, load_layout
 from acodwa_env.policy import EpisodeContext
 from baselines.local_controllers import kernels
 from baselines.local_controllers.aco_weights import GapPheromoneWeights
-from baselines.local_controllers.critics import Footprint
+from baselines.local_controllers.critics import Footprint, field_at
 from baselines.local_controllers.dwa import DynamicWindowController
 from baselines.local_controllers.scan import process_scan, static_distance_field, synthetic_scan
 from baselines.registry import make_policy
@@ -315,3 +315,56 @@ def test_the_adapter_path_is_identical_too():
         pose = (pose[0] + d1.v * 0.1 * math.cos(th), pose[1] + d1.v * 0.1 * math.sin(th), th)
         vel = (d1.v, d1.w)
     assert dense > 10  # gaps were found and pheromone deposited
+
+
+def _poses_near_shelves(d, rng, n, tight):
+    """``n`` poses beside shelves (centre 0.2-0.6 m from the floor plan), ``tight`` of them with
+    the body under 5 cm from it (some touching), the rest 5-30 cm; with their body clearance."""
+    f = d.field
+    hi = np.asarray(f.origin) + np.array(f.values.shape[::-1]) * f.resolution
+    out: list[tuple[float, float, float]] = []
+    n_tight = 0
+    while len(out) < n:
+        x, y = rng.uniform(f.origin[0], hi[0]), rng.uniform(f.origin[1], hi[1])
+        if not 0.2 < float(field_at(f, np.array(x), np.array(y))) < 0.6:
+            continue
+        th = rng.uniform(-math.pi, math.pi)
+        b = d._body_clearance((x, y, th))
+        is_tight = -0.02 <= b < 0.05
+        if (is_tight and n_tight < tight) or (0.05 <= b < 0.3 and len(out) - n_tight < n - tight):
+            out.append((x, y, th))
+            n_tight += is_tight
+    return out
+
+
+def test_sweep_blocked_is_min_of_the_start_clearances_on_both_backends():
+    """RolloutEvaluator.sweep_blocked against min(start clearance per heading) <= need, with
+    ``need`` at a clearance of the sweep itself (the ``<=`` boundary), just below the minimum
+    and above it, for the numba kernel and the numpy backend."""
+    rng = np.random.default_rng(3)
+    ctx = EpisodeContext(
+        "robot_0", load_layout("generated:4", resolution=0.5), (1.0, 1.0, 0.0), (2.0, 2.0),
+        RobotConfig(), LidarConfig(n_rays=64), ANGLES, 0.1, 0.3,
+    )  # fmt: skip
+    blocked = free = 0
+    for backend in ("numba", "numpy"):
+        d = DynamicWindowController(backend=backend)
+        d.reset(ctx)
+        body = d._body_evaluator()
+        for x, y, th in _poses_near_shelves(d, rng, 12, 4):
+            sweep = th + np.linspace(0.0, rng.uniform(-2.0, 2.0), int(rng.integers(2, 40)))[1:]
+            clear = [d._body_clearance((x, y, h)) for h in sweep]
+            lowest = min(clear)
+            for need in (
+                clear[int(rng.integers(len(clear)))],
+                lowest,
+                np.nextafter(lowest, -1),
+                0.03,
+            ):
+                want = min(clear) <= need
+                assert body.sweep_blocked(x, y, sweep, float(need)) == want
+                blocked += want
+                free += not want
+    assert blocked > 20 and free > 20
+    with pytest.raises(ValueError):
+        body.sweep_blocked(1.0, 1.0, np.zeros(0), 0.0)

@@ -398,6 +398,34 @@ def turn_room_kernel(
     return keeps
 
 
+@njit(cache=True)
+def sweep_blocked_kernel(
+    x, y, headings, need, offsets, radius, probes, hl, hw, values, ox, oy, res, pts, pvel, infl,
+    rate,
+):  # fmt: skip
+    """Whether ``min`` of the start clearances at (x, y, h), h in ``headings``, is <= ``need``.
+
+    Each clearance is the one that :func:`rollout_clearance` gives for its start pose (the same
+    ``math.sin`` and ``math.cos`` of the heading and the same :func:`_pose_clearance` call, the
+    other arguments as there), so bit-identical to ``RolloutEvaluator.__call__``'s
+    ``start_clearance``. Python's ``min`` keeps its first item when that is NaN (nothing
+    compares below it) and passes over later NaNs, so the answer is: the first clearance is a
+    number and one of them is <= ``need``. The loop stops at the first such clearance.
+    """
+    for i in range(headings.size):
+        h = headings[i]
+        s0, c0 = math.sin(h), math.cos(h)
+        clear, _ = _pose_clearance(
+            x, y, c0, s0, 0.0, offsets, radius, probes, hl, hw, values, ox, oy, res, pts, pvel,
+            infl, rate,
+        )  # fmt: skip
+        if clear <= need:
+            return True
+        if i == 0 and clear != clear:  # a NaN first: min() is NaN, never <= need
+            return False
+    return False
+
+
 @njit(cache=True, inline="always")
 def _linspace(lo, hi, n):
     # numpy's linspace: i·step + lo with step = (hi − lo)/(n − 1), the last value hi itself
@@ -579,6 +607,8 @@ def warm_up() -> None:
     grid_kernel(0.0, 1.0, -1.0, 1.0, 2, 3, 0.0)
     turn_room_kernel(f, f, f, np.ones(1, dtype=np.bool_), 1.0, 0.5, f + 0.1, f, 0.3, z2, vals,
                      0.0, 0.0, 0.05)  # fmt: skip
+    sweep_blocked_kernel(0.0, 0.0, f, 0.0, f, 0.3, z2, 0.4, 0.3, vals, 0.0, 0.0, 0.05, z2, z2, 0.0,
+                         0.0)  # fmt: skip
     gap_deposit_kernel(0.0, 0.0, np.zeros((1, 1)), np.zeros((1, 1)), z2, z2 + 1.0,
                        np.ones(1, dtype=np.bool_), np.zeros(1))  # fmt: skip
 

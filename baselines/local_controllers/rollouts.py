@@ -270,6 +270,47 @@ class RolloutEvaluator:
             self._origin[1], self._resolution,
         )  # fmt: skip
 
+    def sweep_blocked(self, x: float, y: float, headings: NDArray[np.float64], need: float) -> bool:
+        """Whether ``min(start clearance at (x, y, h) for h in headings) <= need``.
+
+        The start clearance is that of :meth:`__call__` without dynamic points (the footprint
+        against the floor plan at the pose); ``min`` is Python's (a NaN first clearance makes
+        it NaN, later NaNs are ignored). The numba backend reads the poses in one call of
+        :func:`~baselines.local_controllers.kernels.sweep_blocked_kernel`, stopping at the
+        first clearance <= ``need``, bit-identical to one :meth:`__call__` per heading; the
+        numpy backend makes those calls, stopping there too.
+
+        Args:
+            x: the position's x, world.
+            y: the position's y, world.
+            headings: (n,) headings, n >= 1, rad.
+            need: the clearance threshold, m.
+
+        Returns:
+            True when the body comes within ``need`` at one of the headings (as ``min`` has it).
+        """
+        hs = np.ascontiguousarray(headings, dtype=np.float64)
+        if hs.size == 0:
+            raise ValueError("sweep_blocked() needs at least one heading")
+        none = np.zeros((0, 2))
+        if self.backend == "numba":
+            fp = self.footprint
+            hit = kernels.sweep_blocked_kernel(
+                float(x), float(y), hs, float(need), self._offsets, fp.radius, self._probes,
+                fp.half_length, fp.half_width, self._values, float(self.field.origin[0]),
+                float(self.field.origin[1]), float(self.field.resolution), none,
+                np.zeros_like(none), float(self.dynamic_inflation), float(self.inflation_rate),
+            )  # fmt: skip
+            return bool(hit)
+        for i, h in enumerate(hs):
+            c0 = self((x, y, float(h)), np.zeros(1), np.zeros(1), none).start_clearance
+            assert c0 is not None, "the evaluator gives the start clearance"
+            if c0 <= need:
+                return True
+            if i == 0 and math.isnan(c0):  # min() of a NaN first is NaN
+                return False
+        return False
+
     def _first_hit(
         self, clear: NDArray[np.float64], c0: float, margin: float
     ) -> NDArray[np.float64]:
