@@ -337,6 +337,33 @@ def _poses_near_shelves(d, rng, n, tight):
     return out
 
 
+@pytest.mark.parametrize(
+    ("spec", "resolution"),
+    [("paper_30x30", 1.0), ("generated:0", 1.0), ("generated:4", 0.5), ("generated:11", 1.0)],
+)
+def test_clear_heading_equals_its_reference_near_shelves(spec, resolution):
+    """The stall escape's heading search (one kernel call per alignment sweep, stopping at the
+    first blocked heading) returns exactly the heading of the reference (one evaluator call per
+    sweep heading, then min), on the paper site and tuning layouts, bearings all round, a third
+    of the poses with the body under 5 cm from a shelf."""
+    rng = np.random.default_rng(sum(map(ord, spec)))  # a fixed seed per layout
+    ctx = EpisodeContext(
+        "robot_0", load_layout(spec, resolution=resolution), (1.0, 1.0, 0.0), (2.0, 2.0),
+        RobotConfig(), LidarConfig(n_rays=64), ANGLES, 0.1, 0.3,
+    )  # fmt: skip
+    d = make_policy("aco_dwa").local  # the stack's controller and field
+    d.reset(ctx)
+    found = 0
+    for i, pose in enumerate(_poses_near_shelves(d, rng, 48, 16)):
+        # the bearing: anywhere, or close to the heading (the small turns first)
+        off = rng.uniform(-math.pi, math.pi) if i % 2 else rng.uniform(-0.3, 0.3)
+        new = d.clear_heading(pose, pose[2] + off)
+        ref = d._clear_heading_reference(pose, pose[2] + off)
+        assert new == ref, f"{spec} {pose} bearing {pose[2] + off}: {new} != {ref}"
+        found += new is not None
+    assert found > 0  # headings were found (and compared), not only None
+
+
 def test_sweep_blocked_is_min_of_the_start_clearances_on_both_backends():
     """RolloutEvaluator.sweep_blocked against min(start clearance per heading) <= need, with
     ``need`` at a clearance of the sweep itself (the ``<=`` boundary), just below the minimum
