@@ -22,7 +22,7 @@ from acodwa_env.layouts import Layout, load_layout
 from acodwa_env.policy import EpisodeContext
 from baselines.local_controllers import kernels
 from baselines.local_controllers.aco_weights import GapPheromoneWeights
-from baselines.local_controllers.critics import Footprint
+from baselines.local_controllers.critics import Footprint, field_at
 from baselines.local_controllers.dwa import DynamicWindowController
 from baselines.local_controllers.scan import process_scan, static_distance_field, synthetic_scan
 from baselines.registry import make_policy
@@ -315,3 +315,83 @@ def test_the_adapter_path_is_identical_too():
         pose = (pose[0] + d1.v * 0.1 * math.cos(th), pose[1] + d1.v * 0.1 * math.sin(th), th)
         vel = (d1.v, d1.w)
     assert dense > 10  # gaps were found and pheromone deposited
+
+
+def _poses_near_shelves(d, rng, n, tight):
+    """``n`` poses beside shelves (centre 0.2-0.6 m from the floor plan), ``tight`` of them with
+    the body under 5 cm from it (some touching), the rest 5-30 cm; with their body clearance."""
+    f = d.field
+    hi = np.asarray(f.origin) + np.array(f.values.shape[::-1]) * f.resolution
+    out: list[tuple[float, float, float]] = []
+    n_tight = 0
+    while len(out) < n:
+        x, y = rng.uniform(f.origin[0], hi[0]), rng.uniform(f.origin[1], hi[1])
+        if not 0.2 < float(field_at(f, np.array(x), np.array(y))) < 0.6:
+            continue
+        th = rng.uniform(-math.pi, math.pi)
+        b = d._body_clearance((x, y, th))
+        is_tight = -0.02 <= b < 0.05
+        if (is_tight and n_tight < tight) or (0.05 <= b < 0.3 and len(out) - n_tight < n - tight):
+            out.append((x, y, th))
+            n_tight += is_tight
+    return out
+
+
+@pytest.mark.parametrize(
+    ("spec", "resolution"),
+    [("paper_30x30", 1.0), ("generated:0", 1.0), ("generated:4", 0.5), ("generated:11", 1.0)],
+)
+def test_clear_heading_equals_its_reference_near_shelves(spec, resolution):
+    """The stall escape's heading search (one kernel call per alignment sweep, stopping at the
+    first blocked heading) returns exactly the heading of the reference (one evaluator call per
+    sweep heading, then min), on the paper site and tuning layouts, bearings all round, a third
+    of the poses with the body under 5 cm from a shelf."""
+    rng = np.random.default_rng(sum(map(ord, spec)))  # a fixed seed per layout
+    ctx = EpisodeContext(
+        "robot_0", load_layout(spec, resolution=resolution), (1.0, 1.0, 0.0), (2.0, 2.0),
+        RobotConfig(), LidarConfig(n_rays=64), ANGLES, 0.1, 0.3,
+    )  # fmt: skip
+    d = make_policy("aco_dwa").local  # the stack's controller and field
+    d.reset(ctx)
+    found = 0
+    for i, pose in enumerate(_poses_near_shelves(d, rng, 48, 16)):
+        # the bearing: anywhere, or close to the heading (the small turns first)
+        off = rng.uniform(-math.pi, math.pi) if i % 2 else rng.uniform(-0.3, 0.3)
+        new = d.clear_heading(pose, pose[2] + off)
+        ref = d._clear_heading_reference(pose, pose[2] + off)
+        assert new == ref, f"{spec} {pose} bearing {pose[2] + off}: {new} != {ref}"
+        found += new is not None
+    assert found > 0  # headings were found (and compared), not only None
+
+
+def test_sweep_blocked_is_min_of_the_start_clearances_on_both_backends():
+    """RolloutEvaluator.sweep_blocked against min(start clearance per heading) <= need, with
+    ``need`` at a clearance of the sweep itself (the ``<=`` boundary), just below the minimum
+    and above it, for the numba kernel and the numpy backend."""
+    rng = np.random.default_rng(3)
+    ctx = EpisodeContext(
+        "robot_0", load_layout("generated:4", resolution=0.5), (1.0, 1.0, 0.0), (2.0, 2.0),
+        RobotConfig(), LidarConfig(n_rays=64), ANGLES, 0.1, 0.3,
+    )  # fmt: skip
+    blocked = free = 0
+    for backend in ("numba", "numpy"):
+        d = DynamicWindowController(backend=backend)
+        d.reset(ctx)
+        body = d._body_evaluator()
+        for x, y, th in _poses_near_shelves(d, rng, 12, 4):
+            sweep = th + np.linspace(0.0, rng.uniform(-2.0, 2.0), int(rng.integers(2, 40)))[1:]
+            clear = [d._body_clearance((x, y, h)) for h in sweep]
+            lowest = min(clear)
+            for need in (
+                clear[int(rng.integers(len(clear)))],
+                lowest,
+                np.nextafter(lowest, -1),
+                0.03,
+            ):
+                want = min(clear) <= need
+                assert body.sweep_blocked(x, y, sweep, float(need)) == want
+                blocked += want
+                free += not want
+    assert blocked > 20 and free > 20
+    with pytest.raises(ValueError):
+        body.sweep_blocked(1.0, 1.0, np.zeros(0), 0.0)
