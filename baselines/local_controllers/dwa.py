@@ -23,7 +23,7 @@ One decision, vectorised over all candidates:
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -698,33 +698,10 @@ class DynamicWindowController:
         too close (:meth:`RolloutEvaluator.sweep_blocked`); :meth:`_clear_heading_reference`,
         one evaluator call per sweep heading, gives the same heading bit for bit.
         """
-        need = min(SWEEP_GUARD, self._body_clearance(pose) - 1e-3)
-        theta = float(pose[2])
-        gap = math.remainder(bearing - theta, 2 * math.pi)
-        turns = {
-            round(math.remainder(gap + side * o, 2 * math.pi), 3)
-            for o in np.arange(0.0, math.pi + 1e-9, 0.1)
-            for side in (1.0, -1.0)
-        }
-        # nearest the bearing first, then the smaller turn
-        order = sorted(turns, key=lambda d: (abs(math.remainder(d - gap, 2 * math.pi)), abs(d)))
-        u = np.array([0.3])
-        k_out = min(round(ADVANCE / 0.3 / self.dt), self.t.size - 1)
-        t_out = self.t[k_out]
-        room = self._turn_room()
-        tight: float | None = None  # the first qualifying heading whose drive ends tight
         body = self._body_evaluator()
-        for d in order:
-            sweep = theta + np.linspace(0.0, d, max(2, int(abs(d) / 0.05) + 1))[1:]
-            if body.sweep_blocked(pose[0], pose[1], sweep, need):
-                continue
-            drive = self._static((pose[0], pose[1], theta + d), u, np.zeros(1))
-            if drive.t_hit[0] > t_out and bool(self.admissible(drive)[0]):
-                end = field_at(self.field, drive.x[:, k_out], drive.y[:, k_out])
-                if float(end[0]) >= room:
-                    return theta + d
-                tight = theta + d if tight is None else tight
-        return tight
+        return self._heading_search(
+            pose, bearing, lambda sweep, need: body.sweep_blocked(pose[0], pose[1], sweep, need)
+        )
 
     def _clear_heading_reference(self, pose: Sequence[float], bearing: float) -> float | None:
         """The reference of :meth:`clear_heading`: one evaluator call per sweep heading.
@@ -733,6 +710,21 @@ class DynamicWindowController:
         read at every sweep heading, then ``min``; the search returns the same heading bit for
         bit (tests/test_dwa_kernels.py).
         """
+        return self._heading_search(
+            pose,
+            bearing,
+            lambda sweep, need: (
+                min(self._body_clearance((pose[0], pose[1], h)) for h in sweep) <= need
+            ),
+        )
+
+    def _heading_search(
+        self,
+        pose: Sequence[float],
+        bearing: float,
+        blocked: Callable[[NDArray[np.float64], float], bool],
+    ) -> float | None:
+        """The search of :meth:`clear_heading`; ``blocked(sweep, need)`` checks a turn's sweep."""
         need = min(SWEEP_GUARD, self._body_clearance(pose) - 1e-3)
         theta = float(pose[2])
         gap = math.remainder(bearing - theta, 2 * math.pi)
@@ -750,7 +742,7 @@ class DynamicWindowController:
         tight: float | None = None  # the first qualifying heading whose drive ends tight
         for d in order:
             sweep = theta + np.linspace(0.0, d, max(2, int(abs(d) / 0.05) + 1))[1:]
-            if min(self._body_clearance((pose[0], pose[1], h)) for h in sweep) <= need:
+            if blocked(sweep, need):
                 continue
             drive = self._static((pose[0], pose[1], theta + d), u, np.zeros(1))
             if drive.t_hit[0] > t_out and bool(self.admissible(drive)[0]):
