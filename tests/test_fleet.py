@@ -246,6 +246,61 @@ def test_a_robot_without_a_plan_is_not_planned_through():
     assert not find_conflicts(plans, 10)
 
 
+def test_a_standing_robot_is_not_planned_into_its_own_bodys_cells():
+    """Two robots placed off their cells' centres, both bodies reaching into cell (3, 5).
+
+    Robot 3's plan runs through (3, 5) and robot 9's stood still beside it: robot 3 waited for
+    robot 9's body to leave (3, 5), robot 9 for robot 3 to pass, and both stood for the whole
+    episode (a tuning episode of the generated warehouses). A standing robot's plan may wait in
+    its cell only while nobody enters the cells its body covers, so robot 9 drives off first.
+    """
+    from baselines.fleet.space_time_reference import plan_fleet_reference
+
+    grid = parse_ascii("\n".join(["." * 32] * 10)).grid
+    tasks = {
+        3: FleetTask((3, 6), (12, 1), also=((2, 6), (3, 5))),
+        9: FleetTask((2, 5), (29, 7), also=((2, 4), (3, 5))),
+    }
+    plans = PrioritizedPlanner(grid, window=20).plan(tasks)
+    for r, task in tasks.items():
+        t = 1
+        while plans[r][t] == task.cell:  # standing where it started
+            for other, cells in plans.items():
+                assert other == r or cells[min(t, len(cells) - 1)] not in task.also, (r, t)
+            t += 1
+    assert not find_conflicts(plans, 20)
+    assert plan_fleet_reference(grid, tasks, window=20) == plans
+
+
+def test_a_report_of_a_worker_lapses_while_the_robot_waits_for_its_cell(tmp_path):
+    """A robot that reported its next cell blocked by a worker waits for it at its stop point.
+
+    The report lapsed only while the robot drove, so a robot standing before the reported cell
+    (the only way on, here) waited for the rest of the episode.
+    """
+    import acodwa_env
+    from baselines.registry import make_policy
+
+    corridor = tmp_path / "corridor.txt"
+    corridor.write_text("############\n#..........#\n############\n")
+    env = acodwa_env.parallel_env(
+        "default", layout=str(corridor), n_robots=1, fleet_channel=True, max_cycles=200,
+        tasks={"starts": [(1.5, 1.5, 0.0)], "goals": [(9.5, 1.5)]},
+    )  # fmt: skip
+    obs, _ = env.reset(seed=0)
+    pol = make_policy("fleet_prioritized")
+    pol.reset(env.unwrapped.episode_context("robot_0"), seed=0)
+    pol.blocked, pol._blocked_at = [(2, 1)], 0  # its next cell, as a standoff leaves it
+    reached = None
+    for step in range(200):
+        if not env.agents:
+            break
+        obs, _, _, _, infos = env.step({"robot_0": pol.act(obs["robot_0"])})
+        if reached is None and infos["robot_0"]["tasks_completed"] >= 1:
+            reached = step
+    assert reached is not None and reached < 150, reached
+
+
 def _worker_standoff(steps):
     """One robot short of its cell's centre, a worker in that cell walking towards it."""
     import acodwa_env

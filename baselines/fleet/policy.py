@@ -333,6 +333,9 @@ class FleetPolicy:
             self._adopt(plan)
         if not plan or self.version != self.server.version:
             return self._finish("no_plan", self._command(0.0, 0.0))
+        if self.step - self._blocked_at > self.worker_patience:
+            # the report of a worker's cells lapses (also while the robot waits for one of them)
+            self.blocked = []
         refused = self._extend_claims(plan)
         self._publish()
         speed, self._spin = (float(v) for v in np.asarray(observation["velocity"])[:2])
@@ -446,8 +449,6 @@ class FleetPolicy:
         lidar = np.asarray(observation["lidar"], dtype=np.float64)
         seen = self._moving_obstacle_ahead(pose, lidar, max(speed, 0.0), alpha)
         self._worker_run = self._worker_run + 1 if seen is not None else 0
-        if self.step - self._blocked_at > self.worker_patience:
-            self.blocked = []
         if seen is not None:
             v = 0.0  # something (a worker) stands in the lane just ahead
             self.phase = "worker_stop"

@@ -41,7 +41,9 @@ class FleetTask:
         goal: its goal cell.
         task_start: the step its current task began (for ``priority="task_age"``).
         also: cells the robot's footprint still covers (a robot between two cells); they are
-            held for the first two steps, so that nobody enters them right behind it.
+            held for the first two steps, so that nobody enters them right behind it. A robot
+            without committed cells (standing) may wait in its cell in a plan only while no
+            robot planned before it enters them: its body is in them until it drives off.
         committed: the cells the robot has already claimed ahead of ``cell``, in driving order
             (a moving robot cannot stop short of them): its plan starts with them, one per step,
             and they are reserved before anyone plans.
@@ -194,6 +196,9 @@ class PrioritizedPlanner:
         for r in sorted(held):  # robots that found no plan before: they wait in their cells
             head = self._committed(tasks[r], flat[r])
             res.reserve(r, head + [head[-1]] * self.window, t0, park=False)
+            for c in self._covers(tasks[r]):  # and their bodies stay where they are
+                for t in range(t0, t0 + self.window + 1):
+                    res.vertex.setdefault((c, t), r)
         for r, c in flat.items():
             # a robot that stands on its goal without claims holds it: it is parked there
             park = tasks[r].goal == tasks[r].cell and not tasks[r].committed
@@ -244,6 +249,7 @@ class PrioritizedPlanner:
                 t_free,
                 self.window,
                 previous=head[-2] if len(head) > 1 else -1,
+                covers=self._covers(tasks[r]),
             )
             path = head + tail[1:]
             park = path[-1] == goal and len(path) <= self.window + 1
@@ -281,6 +287,16 @@ class PrioritizedPlanner:
             res.reserve(r, path, t0, park=path[-1] == goal and len(path) <= self.window + 1)
             plans[r] = [(c % w, c // w) for c in path]
         return True
+
+    def _covers(self, task: FleetTask) -> list[int]:
+        """The other cells a standing robot's body covers (:attr:`FleetTask.also`), flat.
+
+        Only for a robot without committed cells: one that drives on leaves them behind.
+        """
+        if task.committed:
+            return []
+        w = self.grid.width
+        return [iy * w + ix for ix, iy in task.also]
 
     def _committed(self, task: FleetTask, flat_cell: int) -> list[int]:
         """The robot's cell and its committed cells, flat (the fixed head of its plan)."""

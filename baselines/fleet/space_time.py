@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import heapq
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -118,6 +119,7 @@ def space_time_astar(
     window: int,
     max_expansions: int = 200_000,
     previous: int = -1,
+    covers: Sequence[int] = (),
 ) -> list[int]:
     """The shortest conflict-free plan from ``start`` at step ``t0`` towards ``goal``.
 
@@ -139,6 +141,9 @@ def space_time_astar(
         max_expansions: search budget before :class:`PlanningError`.
         previous: the cell the robot drove into ``start`` from (-1: none), for the
             reversal rule.
+        covers: other cells that the robot's body covers while it stands in ``start`` (off its
+            centre): a wait there before it first leaves needs them free of other robots at the
+            next step, so that no plan has a robot enter a cell that a standing robot's body is in.
 
     A move straight back into the cell the robot came from (a reversal) is taken only after a
     wait: physically the robot stops and turns in place there, so a reversal costs two steps.
@@ -159,6 +164,7 @@ def space_time_astar(
     parent: dict[tuple[int, int], tuple[int, int] | None] = {(start, t0): None}
     heap = [(dist[start], 0, start, t0)]
     expansions = 0
+    unmoved = {t0}  # the steps at which the robot still stands where it started
     while heap:
         _, g, c, t = heapq.heappop(heap)
         expansions += 1
@@ -177,9 +183,18 @@ def space_time_astar(
                 continue
             if not reservations.can_move(robot, c, n, t):
                 continue
+            stays = n == c == start and t in unmoved
+            if stays and not _cells_free(reservations, robot, covers, t + 1):
+                continue  # another robot enters a cell its standing body covers
             parent[(n, t + 1)] = (c, t)
+            if stays:
+                unmoved.add(t + 1)
             heapq.heappush(heap, (g + 1 + dist[n], g + 1, n, t + 1))
     raise PlanningError(f"robot {robot}: every plan from {start} is blocked within the window")
+
+
+def _cells_free(res: ReservationTable, robot: int, cells: Sequence[int], t: int) -> bool:
+    return all(res.holder(c, t) in (None, robot) for c in cells)
 
 
 def _goal_stays_free(res: ReservationTable, robot: int, cell: int, t: int, horizon: int) -> bool:

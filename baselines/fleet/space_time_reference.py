@@ -65,9 +65,11 @@ def plan_fleet_reference(
         head = heads[r]
         t_free = len(head) - 1  # the step at which the committed cells are driven
         back = head[-2] if len(head) > 1 else None
+        covers = () if tasks[r].committed else tasks[r].also  # its standing body's cells
         tail = _search(
-            grid.width, free, dist, at, moves, parked, r, head[-1], goal, t_free, window, back
-        )
+            grid.width, free, dist, at, moves, parked, r, head[-1], goal, t_free, window, back,
+            covers,
+        )  # fmt: skip
         path = head + [head[-1]] * window if tail is None else head + tail[1:]
         _reserve(at, moves, r, path)
         if path[-1] == goal and len(path) <= window + 1:
@@ -125,17 +127,20 @@ def _search(
     t0: int,
     window: int,
     previous: Cell | None = None,
+    covers: tuple[Cell, ...] = (),
 ) -> list[Cell] | None:
     """Space-time A* from ``start`` at step ``t0``; None if every plan is blocked.
 
     A move back into the cell the robot came from (``previous`` for the start) needs a wait
-    first.
+    first. Before the robot first leaves ``start``, a wait there needs the cells its body
+    ``covers`` free of the other robots at the next step.
     """
     if start not in dist:
         return None
     horizon = t0 + window
     parent: dict[tuple[Cell, int], tuple[Cell, int] | None] = {(start, t0): None}
     heap = [(dist[start], 0, start[1] * width + start[0], t0, start)]
+    standing = {t0}  # the steps at which the robot has not left the start yet
     while heap:
         _, g, _, t, cell = heapq.heappop(heap)
         arrived = cell == goal and all(
@@ -156,6 +161,10 @@ def _search(
             blocked = any(_holder(at, parked, n, s) not in (None, robot) for s in (t + 1, t, t + 2))
             if blocked or moves.get((n, cell, t), robot) != robot:
                 continue
+            if n == cell == start and t in standing:
+                if any(_holder(at, parked, c, t + 1) not in (None, robot) for c in covers):
+                    continue  # a robot planned before it enters a cell its body is in
+                standing.add(t + 1)
             parent[(n, t + 1)] = (cell, t)
             heapq.heappush(heap, (g + 1 + dist[n], g + 1, n[1] * width + n[0], t + 1, n))
     return None
