@@ -301,6 +301,33 @@ def test_a_report_of_a_worker_lapses_while_the_robot_waits_for_its_cell(tmp_path
     assert reached is not None and reached < 150, reached
 
 
+def test_no_robot_claims_a_cell_another_robot_stands_in():
+    """At the first step robot_0 acted before robot_1 had published its cell and claimed the
+    cells of its plan up to robot_1's: later its front stood in that cell while robot_1 drove
+    out of it (two robot-robot events in a tuning episode). The first step only publishes."""
+    import acodwa_env
+    from baselines.registry import make_policy
+
+    env = acodwa_env.parallel_env(
+        "default", layout="open_10x10", n_robots=2, fleet_channel=True, max_cycles=60,
+        tasks={"starts": [(1.5, 1.5, 0.0), (3.5, 1.5, math.pi / 2)],
+               "goals": [(8.5, 1.5), (3.5, 8.5)]},
+    )  # fmt: skip
+    obs, _ = env.reset(seed=0)
+    pols = {a: make_policy("fleet_prioritized") for a in env.agents}
+    for i, a in enumerate(env.agents):
+        pols[a].reset(env.unwrapped.episode_context(a), seed=i)
+    while env.agents:
+        actions = {a: pols[a].act(obs[a]) for a in env.agents}
+        board = pols["robot_0"].channel.read()
+        for a in env.agents:
+            claims = {cell for cell, _ in pols[a].route[1:]}
+            for other, m in board.items():
+                if other != a:
+                    assert not claims & {tuple(c) for c in m["cells"]}, (a, other)
+        obs, *_ = env.step(actions)
+
+
 def _worker_standoff(steps):
     """One robot short of its cell's centre, a worker in that cell walking towards it."""
     import acodwa_env
@@ -476,7 +503,8 @@ def test_a_reversal_costs_a_wait():
 
 
 def _one_robot(start, goal):
-    """One fleet robot on the open 10 x 10 m floor (its edge is the wall), after one step."""
+    """One fleet robot on the open 10 x 10 m floor (its edge is the wall), after two decisions
+    (the first only publishes)."""
     import acodwa_env
     from baselines.registry import make_policy
 
@@ -487,6 +515,7 @@ def _one_robot(start, goal):
     obs, _ = env.reset(seed=0)
     pol = make_policy("fleet_prioritized")
     pol.reset(env.unwrapped.episode_context("robot_0"), seed=0)
+    pol.act(obs["robot_0"])
     pol.act(obs["robot_0"])
     return pol
 

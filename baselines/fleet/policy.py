@@ -327,6 +327,10 @@ class FleetPolicy:
         self._publish()
         self.server.update(self.channel, self.step)
         self.step += 1
+        if self.step == 1:
+            # the first step only publishes: the robots act one after another, and a claim made
+            # before every robot has published its cell could take a cell another robot stands in
+            return self._finish("no_plan", self._command(0.0, 0.0))
         plan = self.server.plans.get(self.robot)
         fresh = self.server.version != self.version and self.server.version > self._replan_after
         if fresh and plan:
