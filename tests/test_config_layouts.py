@@ -215,6 +215,31 @@ def test_import_rules():
     assert r.returncode == 0, r.stdout + r.stderr
 
 
+@pytest.mark.parametrize(
+    "name", ["paper_30x30", "trap_12x10", "generated:3", "warehouse-10-20-10-2-1"]
+)
+def test_the_goal_distance_graph_is_the_grid_of_neighbours(name: str) -> None:
+    """The reward's shortest-path graph, built from the neighbour table, is the one that
+    :meth:`OccupancyGrid.neighbours` gives cell by cell: the same edges in the same order."""
+    from scipy.sparse import coo_matrix
+
+    from acodwa_env.env.rewards import GoalDistance
+
+    grid = load_layout(name).grid
+    h, w = grid.occupied.shape
+    rows, cols, vals = [], [], []
+    for c in grid.free_cells():
+        for n, cost in grid.neighbours((int(c[0]), int(c[1]))):
+            rows.append(int(c[1]) * w + int(c[0]))
+            cols.append(n[1] * w + n[0])
+            vals.append(cost)
+    cell_by_cell = coo_matrix((vals, (rows, cols)), shape=(h * w, h * w)).tocsr()
+    graph = GoalDistance(grid).graph
+    assert np.array_equal(graph.indptr, cell_by_cell.indptr)
+    assert np.array_equal(graph.indices, cell_by_cell.indices)
+    assert np.array_equal(graph.data, cell_by_cell.data)
+
+
 def test_with_blocked_blocks_the_cells_of_seen_points_but_keeps_start_and_goal():
     from acodwa_env.grid import OccupancyGrid
 

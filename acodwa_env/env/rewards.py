@@ -21,7 +21,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from acodwa_env.config import RewardConfig
-from acodwa_env.grid import OccupancyGrid
+from acodwa_env.grid import MOVES, OccupancyGrid
 
 TERMS = (
     "progress", "goal", "collision_robot", "collision_static", "collision_obstacle", "time",
@@ -42,14 +42,13 @@ class GoalDistance:
         self.grid = grid
         h, w = grid.occupied.shape
         self.shape = (h, w)
-        rows, cols, vals = [], [], []
-        for c in grid.free_cells():
-            a = int(c[1]) * w + int(c[0])
-            for n, cost in grid.neighbours((int(c[0]), int(c[1]))):
-                rows.append(a)
-                cols.append(n[1] * w + n[0])
-                vals.append(cost)
-        self.graph = coo_matrix((vals, (rows, cols)), shape=(h * w, h * w)).tocsr()
+        # the edges of OccupancyGrid.neighbours from every free cell, in its order (cells
+        # row-major, moves in MOVES order): the grid's cached neighbour table, read row-major
+        table = grid.neighbour_table()
+        rows, moves = np.nonzero(table >= 0)
+        costs = np.array([m[2] for m in MOVES]) * grid.resolution
+        edges = (costs[moves], (rows, table[rows, moves]))
+        self.graph = coo_matrix(edges, shape=(h * w, h * w)).tocsr()
         self._cache: dict[tuple[int, int], NDArray[np.float64]] = {}
         self._stack_cells = np.zeros((0, 2), dtype=np.int64)
         self._stack = np.zeros((0, h, w))
