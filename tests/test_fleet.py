@@ -305,27 +305,19 @@ def test_no_robot_claims_a_cell_another_robot_stands_in():
     """At the first step robot_0 acted before robot_1 had published its cell and claimed the
     cells of its plan up to robot_1's: later its front stood in that cell while robot_1 drove
     out of it (two robot-robot events in a tuning episode). The first step only publishes."""
-    import acodwa_env
-    from baselines.registry import make_policy
 
-    env = acodwa_env.parallel_env(
-        "default", layout="open_10x10", n_robots=2, fleet_channel=True, max_cycles=60,
-        tasks={"starts": [(1.5, 1.5, 0.0), (3.5, 1.5, math.pi / 2)],
-               "goals": [(8.5, 1.5), (3.5, 8.5)]},
-    )  # fmt: skip
-    obs, _ = env.reset(seed=0)
-    pols = {a: make_policy("fleet_prioritized") for a in env.agents}
-    for i, a in enumerate(env.agents):
-        pols[a].reset(env.unwrapped.episode_context(a), seed=i)
-    while env.agents:
-        actions = {a: pols[a].act(obs[a]) for a in env.agents}
+    def no_claim_on_others(pols) -> None:
         board = pols["robot_0"].channel.read()
-        for a in env.agents:
-            claims = {cell for cell, _ in pols[a].route[1:]}
+        for a, pol in pols.items():
+            claims = {cell for cell, _ in pol.route[1:]}
             for other, m in board.items():
                 if other != a:
                     assert not claims & {tuple(c) for c in m["cells"]}, (a, other)
-        obs, *_ = env.step(actions)
+
+    _placed_pair(
+        "open_10x10", [(1.5, 1.5, 0.0), (3.5, 1.5, math.pi / 2)], [(8.5, 1.5), (3.5, 8.5)],
+        steps=60, each_step=no_claim_on_others,
+    )  # fmt: skip
 
 
 def _worker_standoff(steps):
@@ -401,8 +393,11 @@ def test_two_robots_reporting_one_cell_are_both_planned():
     assert 1 not in _distinct_cells(crowded, grid, blocked=[(0, 1)])
 
 
-def _placed_pair(layout, starts, goals, steps=400):
-    """Two fleet robots placed at ``starts`` (x, y, heading) with ``goals``, no workers."""
+def _placed_pair(layout, starts, goals, steps=400, each_step=None):
+    """Two fleet robots placed at ``starts`` (x, y, heading) with ``goals``, no workers.
+
+    ``each_step(policies)`` runs after the robots decide, before the env steps.
+    """
     import acodwa_env
     from baselines.registry import make_policy
 
@@ -416,7 +411,10 @@ def _placed_pair(layout, starts, goals, steps=400):
         pols[a].reset(env.unwrapped.episode_context(a), seed=i)
     events, reached = 0, {}
     while env.agents:
-        obs, _, _, _, infos = env.step({a: pols[a].act(obs[a]) for a in env.agents})
+        actions = {a: pols[a].act(obs[a]) for a in env.agents}
+        if each_step is not None:
+            each_step({a: pols[a] for a in env.agents})
+        obs, _, _, _, infos = env.step(actions)
         for a, info in infos.items():
             events += int(info["collisions_robot"]) + int(info["collisions_static"])
             reached[a] = int(info["tasks_completed"])
