@@ -272,6 +272,27 @@ def test_a_standing_robot_is_not_planned_into_its_own_bodys_cells():
     assert plan_fleet_reference(grid, tasks, window=20) == plans
 
 
+def test_a_robot_still_driving_into_a_bay_waits_there():
+    """Robots 0 and 12 meet in a 1-cell corridor; robot 12 drives into a side bay, its body
+    still in the corridor cell at the replan. Counted as standing, it could not wait in the bay
+    while robot 0 passed and was sent across the corridor into the other bay and back, replan
+    after replan (a 19.8 s livelock in a tuning episode). Still moving, it waits in the bay."""
+    from baselines.fleet.space_time_reference import plan_fleet_reference
+
+    grid = parse_ascii("#.#\n#.#\n#.#\n...\n#.#\n#.#\n#.#").grid
+    # rows from the top: y = 6 .. 0; the bays are (0, 3) and (2, 3)
+    for standing, crosses in ((False, False), (True, True)):
+        tasks = {
+            0: FleetTask((1, 4), (1, 0), task_start=0),
+            12: FleetTask((0, 3), (1, 6), task_start=1, also=((1, 3),), standing=standing),
+        }
+        plans = PrioritizedPlanner(grid, window=12).plan(tasks)
+        assert ((2, 3) in plans[12]) == crosses, plans[12]
+        assert plans[12][-1] == (1, 6) and plans[0][-1] == (1, 0)
+        assert not find_conflicts(plans, 12)
+        assert plan_fleet_reference(grid, tasks, window=12) == plans
+
+
 def test_a_report_of_a_worker_lapses_while_the_robot_waits_for_its_cell(tmp_path):
     """A robot that reported its next cell blocked by a worker waits for it at its stop point.
 

@@ -87,6 +87,7 @@ class FleetServer:
                 tuple(tuple(c) for c in m["cells"] if tuple(c) != tuple(m["cell"])),
                 tuple(tuple(c) for c in m["committed"]),
                 int(m.get("waited", 0)),
+                not m.get("moving", False),
             )
             for m in board.values()
             if m.get("step", -1) >= step - 1
@@ -276,6 +277,7 @@ class FleetPolicy:
         self._lane_half_width = 0.5 * context.robot.width + 0.05  # the lane of the worker stop
         self._half_length, self._half_width = 0.5 * context.robot.length, 0.5 * context.robot.width
         self._pose = np.array(context.start, dtype=np.float64)
+        self._moving = False  # measured motion at the last decision (published)
         self._goal = self._pose[:2].copy()
         start = nearest_free(self.grid, float(context.start[0]), float(context.start[1]))
         #: the claimed cells, the robot's own first, each with its index in the plan
@@ -312,6 +314,8 @@ class FleetPolicy:
     def act(self, observation: Mapping[str, NDArray[np.float32]]) -> NDArray[np.float32]:
         """Publishes, lets the server replan, claims what it may, and drives the claimed cells."""
         self.waiting_on = None
+        v_now, w_now = (float(v) for v in np.asarray(observation["velocity"])[:2])
+        self._moving = abs(v_now) > 0.05 or abs(w_now) > 0.1  # published: see FleetTask.standing
         pose = np.asarray(observation["pose"], dtype=np.float64)
         c, s = math.cos(pose[2]), math.sin(pose[2])
         g = np.asarray(observation["goal"], dtype=np.float64)
@@ -1020,6 +1024,7 @@ class FleetPolicy:
             version=self.version,
             backoffs=self.backoffs,
             waited=self._wait_run,
+            moving=self._moving,
             step=self.step,
             pose=tuple(float(v) for v in self._pose),
         )

@@ -42,13 +42,17 @@ class FleetTask:
         task_start: the step its current task began (for ``priority="task_age"``).
         also: cells the robot's footprint still covers (a robot between two cells); they are
             held for the first two steps, so that nobody enters them right behind it. A robot
-            without committed cells (standing) may wait in its cell in a plan only while no
-            robot planned before it enters them: its body is in them until it drives off.
+            that stands (``standing``, no committed cells) may wait in its cell in a plan only
+            while no robot planned before it enters them: its body is in them until it drives
+            off.
         committed: the cells the robot has already claimed ahead of ``cell``, in driving order
             (a moving robot cannot stop short of them): its plan starts with them, one per step,
             and they are reserved before anyone plans.
         waited: control steps the robot has waited so far for a cell of its plan (a robot that
             has waited ``promote_after`` steps or more is planned first).
+        standing: the robot is at rest (it published no measured motion). Only a standing robot's
+            ``also`` cells constrain its waits (a robot still driving into its cell leaves them
+            by itself).
     """
 
     cell: Cell
@@ -57,6 +61,7 @@ class FleetTask:
     also: tuple[Cell, ...] = ()
     committed: tuple[Cell, ...] = ()
     waited: int = 0
+    standing: bool = True
 
 
 class PrioritizedPlanner:
@@ -291,9 +296,10 @@ class PrioritizedPlanner:
     def _covers(self, task: FleetTask) -> list[int]:
         """The other cells a standing robot's body covers (:attr:`FleetTask.also`), flat.
 
-        Only for a robot without committed cells: one that drives on leaves them behind.
+        Only for a robot at rest without committed cells: one that drives on, or is still
+        driving into its cell, leaves them behind.
         """
-        if task.committed:
+        if task.committed or not task.standing:
             return []
         w = self.grid.width
         return [iy * w + ix for ix, iy in task.also]

@@ -65,7 +65,8 @@ def plan_fleet_reference(
         head = heads[r]
         t_free = len(head) - 1  # the step at which the committed cells are driven
         back = head[-2] if len(head) > 1 else None
-        covers = () if tasks[r].committed else tasks[r].also  # its standing body's cells
+        standing = tasks[r].standing and not tasks[r].committed
+        covers = tasks[r].also if standing else ()  # the cells its standing body covers
         tail = _search(
             grid.width, free, dist, at, moves, parked, r, head[-1], goal, t_free, window, back,
             covers,
