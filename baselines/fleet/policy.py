@@ -346,7 +346,7 @@ class FleetPolicy:
             self.blocked = []
         refused = self._extend_claims(plan)
         self._publish()
-        speed, self._spin = (float(v) for v in np.asarray(observation["velocity"])[:2])
+        speed, self._spin = v_now, w_now
         self._lidar = np.asarray(observation["lidar"], dtype=np.float64)
         if self._manoeuvre is not None:
             step = self._manoeuvre_step(pose)
