@@ -481,6 +481,36 @@ def deadlock_time(
     return float(np.count_nonzero(stuck) * dt)
 
 
+def longest_stall(
+    distance_to_goal: ArrayLike,
+    active: ArrayLike,
+    dt: float,
+    *,
+    window: float = DEADLOCK_WINDOW,
+    min_progress: float = DEADLOCK_PROGRESS,
+) -> float:
+    """The longest single stuck stretch, s: the longest run of :func:`stuck_intervals`.
+
+    Where :func:`deadlock_time` sums every stuck stretch of an episode, this is the longest one
+    alone: the "no robot waits more than 20 s" figure of ``docs/evaluation.md``. It counts a
+    robot that stands for any reason (waiting for another robot, for a worker, with no plan,
+    turning on the spot) and is measured the same way for every policy.
+
+    Args: as :func:`deadlock_time`.
+
+    Returns:
+        The longest stuck stretch, s (0 if none).
+    """
+    if not dt > 0:
+        raise ValueError(f"dt must be positive, got {dt!r}")
+    stuck = stuck_intervals(distance_to_goal, active, max(1, round(window / dt)), min_progress)
+    if not stuck.any():
+        return 0.0
+    edges = np.diff(np.concatenate([[0], stuck.astype(np.int8), [0]]))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    return float(np.max(ends - starts) * dt)
+
+
 def stuck_intervals(
     distance_to_goal: ArrayLike, active: ArrayLike, window: int, min_progress: float
 ) -> NDArray[np.bool_]:

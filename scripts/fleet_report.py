@@ -8,9 +8,11 @@ Every number comes from the run folder's ``results.csv`` (per-episode means over
 :func:`baselines.evaluation.report.episode_means`). Prints, as Markdown:
 
 - per scenario and policy, the mean per robot of the robot-robot, shelf and worker events, the
-  tasks completed and the deadlock time, the episodes with a robot-robot event, and the longest
+  tasks completed and the deadlock time, the episodes with a robot-robot event, the longest
   single dependency wait of any robot (``longest_dependency_wait_steps`` times the control
-  period ``--dt``, 0.1 s by default);
+  period ``--dt``, 0.1 s by default; the coordinated fleet only) and the longest stall of any
+  robot (``longest_stall``: under 0.2 m of progress in 5 s with the goal unreached, whatever
+  the cause: a wait, no plan, a worker; every policy);
 - the paired comparisons, stratified by scenario, with Holm's correction over all of them:
   the coordinated baseline against the reactive stack with the most tasks per robot (tasks,
   expected higher), and every ``<stack>+priority`` against ``<stack>`` (robot-robot events and
@@ -49,8 +51,8 @@ def main(argv: list[str] | None = None) -> int:
     scenarios = sorted({r["scenario"] for r in rows})
     policies = list(dict.fromkeys(r["policy"] for r in rows))
     print("| scenario | policy | episodes | " + " | ".join(n for _, n in COLUMNS), end="")
-    print(" | episodes with a robot-robot event | longest dependency wait, s |")
-    print("|---" * (len(COLUMNS) + 5) + "|")
+    print(" | episodes with a robot-robot event | longest dependency wait, s | longest stall, s |")
+    print("|---" * (len(COLUMNS) + 6) + "|")
     for sc in scenarios:
         for pol in policies:
             m = means.get((sc, pol))
@@ -64,8 +66,9 @@ def main(argv: list[str] | None = None) -> int:
                 if r["scenario"] == sc and r["policy"] == pol and r["longest_dependency_wait_steps"]
             ]
             wait = f"{max(waits) * dt:.1f}" if waits else "–"
+            stall = _longest_stall([r for r in rows if r["scenario"] == sc and r["policy"] == pol])
             n = len(m["tasks_completed"])
-            print(f"| {sc} | {pol} | {n} | " + " | ".join(cells) + f" | {hit} | {wait} |")
+            print(f"| {sc} | {pol} | {n} | " + " | ".join(cells) + f" | {hit} | {wait} | {stall} |")
     comparisons = []
     for sc in scenarios:
         reactive = [p for p in policies if p != args.baseline and (sc, p) in means]
@@ -97,12 +100,29 @@ def main(argv: list[str] | None = None) -> int:
         if r["policy"] == args.baseline and r["longest_dependency_wait_steps"]
     ]
     if worst:
-        verdict = "yes" if max(worst) <= 20.0 else "NO"
         print(
             f"\nlongest dependency wait of {args.baseline}: {max(worst):.1f} s over "
-            f"{len(worst)} robot-episodes; no wait over 20 s: {verdict}"
+            f"{len(worst)} robot-episodes"
         )
+    mine = [r for r in rows if r["policy"] == args.baseline]
+    stalls = [float(r["longest_stall"]) for r in mine if r.get("longest_stall", "") != ""]
+    if stalls:
+        over = [r for r in mine if float(r["longest_stall"]) > 20.0]
+        verdict = "yes" if not over else "NO"
+        print(
+            f"longest stall of {args.baseline} (any cause): {max(stalls):.1f} s over "
+            f"{len(stalls)} robot-episodes; no wait over 20 s: {verdict}"
+        )
+        for r in over:
+            seconds = float(r["longest_stall"])
+            print(f"  - {r['scenario']} seed {r['seed']} {r['robot']}: {seconds:.1f} s")
     return 0
+
+
+def _longest_stall(rows: list[dict[str, str]]) -> str:
+    """The longest ``longest_stall`` of ``rows`` (s), or "–" where the column is missing."""
+    values = [float(r["longest_stall"]) for r in rows if r.get("longest_stall", "") != ""]
+    return f"{max(values):.1f}" if values else "–"
 
 
 if __name__ == "__main__":

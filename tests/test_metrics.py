@@ -276,6 +276,22 @@ def test_deadlock_time_counts_stuck_windows_only():
         m.deadlock_time([1.0, 2.0], [True], dt)
 
 
+def test_longest_stall_is_the_longest_stuck_stretch_alone():
+    dt = 0.1
+    drive = 10 - np.arange(21) * 0.1
+    # 8 s standing, 2 s driving, 12 s standing: 20 s of deadlock, the longest stretch about 12 s
+    back = 8 - np.arange(1, 21) * 0.1
+    d = np.concatenate([drive, np.full(80, 8.0), back, np.full(120, 6.0), 6 - np.arange(21) * 0.1])
+    active = np.ones(d.size, bool)
+    assert 20.0 <= m.deadlock_time(d, active, dt) <= 20.8 + 1e-9
+    assert 12.0 <= m.longest_stall(d, active, dt) <= 12.4 + 1e-9
+    assert m.longest_stall(drive, np.ones(drive.size, bool), dt) == 0.0
+    # standing on a reached goal is not a stall
+    assert m.longest_stall(np.full(101, 0.1), np.zeros(101, bool), dt) == 0.0
+    with pytest.raises(ValueError, match="dt must be positive"):
+        m.longest_stall(d, active, 0.0)
+
+
 def test_turn_definition_states_the_pipeline_constants():
     text = m.turn_definition()
     for part in ("1 cm", "0.15 m", "30 degrees", "0.5 m"):

@@ -279,7 +279,7 @@ COLUMNS = (
     "contact_fraction", "near_misses", "min_clearance",
     "path_length", "path_length_total", "optimal_length", "path_ratio", "final_goal_distance",
     "robot_time", "events_per_task", "events_per_100m", "events_per_robot_hour", "spl",
-    "barn_score", "deadlock_time",
+    "barn_score", "deadlock_time", "longest_stall",
     "turns", "in_place_rotations", "heading_change", "heading_reversals",
     "plan_length", "plan_cells", "plan_turns", "plan_iterations", "convergence_iter",
     "stagnation_iter", "n_replans", "longest_dependency_wait_steps", "throughput_per_min",
@@ -401,6 +401,7 @@ def robot_row(
     active = ~np.asarray([False, *track.reached], dtype=bool)
     if arrival is not None and track.terminated:  # a robot that finished in single mode is parked
         active[arrival + 1 :] = False
+    dist = m.goal_distances(poses, goals)
     row: dict[str, Any] = {
         "status": "ok",
         "success": success,
@@ -432,7 +433,8 @@ def robot_row(
         "barn_score": m.barn_score(
             success, t_arrive if t_arrive is not None else math.inf, l_star, v_max
         ),
-        "deadlock_time": m.deadlock_time(m.goal_distances(poses, goals), active, dt),
+        "deadlock_time": m.deadlock_time(dist, active, dt),
+        "longest_stall": m.longest_stall(dist, active, dt),
         "turns": turns.turns,
         "in_place_rotations": turns.in_place_rotations,
         "heading_change": turns.heading_change,
