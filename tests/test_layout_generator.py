@@ -8,7 +8,7 @@ import pytest
 
 import acodwa_env
 from acodwa_env.config import RobotConfig
-from acodwa_env.env.tasks import roomy_cells
+from acodwa_env.env.tasks import goal_spacing, roomy_cells
 from acodwa_env.errors import ConfigError, LayoutError
 from acodwa_env.grid import OccupancyGrid
 from acodwa_env.layouts import generate_layout, load_layout, save_layout
@@ -149,6 +149,22 @@ def test_command_line_writes_loadable_files(tmp_path, capsys):
         loaded = load_layout(str(tmp_path / f"generated_3{suffix}"), resolution=CELL_SIZE)
         assert np.array_equal(loaded.grid.occupied, layout.grid.occupied)
     assert "generated_3.txt" in capsys.readouterr().out
+
+
+def test_random_goals_of_a_fleet_keep_a_robot_apart_on_half_metre_cells():
+    # goals 0.5 m apart (neighbouring cells) were drawn in 2 of 10 such episodes: the robot that
+    # parked first covered the other's goal, and the other stood beside it to the end
+    spacing = goal_spacing(acodwa_env.EnvConfig().robot.radius)
+    assert spacing == pytest.approx(0.88, abs=1e-3)
+    for layout, seed in (("generated:3", 2), ("generated:14", 3), ("generated:5", 0)):
+        env = acodwa_env.parallel_env(
+            layout=layout, n_robots=16, tasks={"min_distance": 10.0}, max_cycles=5
+        )
+        env.reset(seed=seed)
+        goals = np.array([env.episode_context(a).goal for a in env.agents])
+        d = np.hypot(*(goals[:, None, :2] - goals[None, :, :2]).transpose(2, 0, 1))
+        np.fill_diagonal(d, np.inf)
+        assert d.min() >= spacing - 1e-9, (layout, seed, d.min())
 
 
 def test_env_runs_random_and_handling_tasks_on_a_generated_layout():

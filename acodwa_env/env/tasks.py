@@ -1,7 +1,8 @@
 """Starts, goals and the handling-task sequence of each robot.
 
 Random tasks draw distinct free cells from the episode's task stream; a goal is at least
-``tasks.min_distance`` metres (straight line) from its start and reachable from it. In handling
+``tasks.min_distance`` metres (straight line) from its start, reachable from it, and at least
+:func:`goal_spacing` from the goals of the robots drawn before it. In handling
 mode a robot alternates between a pick-up cell (a free cell facing a shelf) and a drop-off station
 (the layout's ``S`` cells, or pick-up cells when the layout has none).
 """
@@ -23,6 +24,15 @@ from acodwa_env.layouts import Layout, load_movingai_scen
 ROOMY_MARGIN = 0.02
 #: Step of the distance field that measures the clearance of cell centres, m (reads it to 2.5 cm).
 ROOMY_FIELD_STEP = 0.05
+
+
+def goal_spacing(radius: float) -> float:
+    """Least distance between two robots' random goals, m: two bounding radii and a margin.
+
+    Robots whose centres are this far apart do not overlap at any heading (0.88 m for the
+    default 0.43 m radius).
+    """
+    return 2.0 * radius + ROOMY_MARGIN
 
 
 def roomy_cells(grid: OccupancyGrid, radius: float) -> NDArray[np.int64]:
@@ -156,7 +166,7 @@ class TaskSampler:
         else:
             goal_cells = []
             for i, c in enumerate(start_cells):
-                goal_cells.append(self._random_goal(c, set(goal_cells), i))
+                goal_cells.append(self._random_goal(c, goal_cells, i))
             goals = self.grid.cells_to_world(goal_cells)
         for i, (s, g) in enumerate(zip(start_cells, goal_cells, strict=True)):
             if not self._reachable(s)[g[1], g[0]]:
@@ -202,19 +212,29 @@ class TaskSampler:
             cache["labels"] = label
         return label == label[start[1], start[0]]
 
-    def _random_goal(self, start: Cell, taken: set[Cell], robot: int) -> Cell:
+    def _random_goal(self, start: Cell, taken: list[Cell], robot: int) -> Cell:
+        """A random free goal reachable from ``start``, ``tasks.min_distance`` from it.
+
+        It keeps :func:`goal_spacing` from the goals drawn before it (``taken``): two robots
+        parked on goals closer than that would overlap at some heading, so one of them could
+        never reach its own. On 1 m cells every other cell qualifies (the draw is the one of
+        distinct cells); on 0.5 m cells the neighbours of a taken goal do not.
+        """
         mask = self._reachable(start)
         cand = self.free[mask[self.free[:, 1], self.free[:, 0]]]
         sx, sy = self.grid.cell_to_world(start)
         xy = self.grid.cells_to_world(cand)
-        far = np.hypot(xy[:, 0] - sx, xy[:, 1] - sy) >= self.config.tasks.min_distance
-        cand = cand[far]
-        cand = np.array([c for c in cand if (int(c[0]), int(c[1])) not in taken]).reshape(-1, 2)
+        keep = np.hypot(xy[:, 0] - sx, xy[:, 1] - sy) >= self.config.tasks.min_distance
+        spacing = goal_spacing(self.config.robot.radius)
+        for g in self.grid.cells_to_world(taken) if taken else ():
+            keep &= np.hypot(xy[:, 0] - g[0], xy[:, 1] - g[1]) >= spacing
+        cand = cand[keep]
         if len(cand) == 0:
             raise TaskError(
                 f"no free reachable goal at least tasks.min_distance="
-                f"{self.config.tasks.min_distance} m from robot_{robot}'s start {start}; "
-                "lower tasks.min_distance"
+                f"{self.config.tasks.min_distance} m from robot_{robot}'s start {start} and "
+                f"{spacing:.2f} m from the other robots' goals; lower tasks.min_distance or "
+                "use fewer robots"
             )
         c = cand[self.rng.integers(len(cand))]
         return int(c[0]), int(c[1])
