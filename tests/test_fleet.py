@@ -676,3 +676,58 @@ def _drive_alone(env, pol, obs, steps: int) -> tuple[int, int, int | None]:
         if reached is None and info["tasks_completed"] >= 1:
             reached = step
     return events, touched, reached
+
+
+def test_the_search_goes_around_a_parked_robot():
+    """A robot's shortest path runs through a robot parked for good; the detour leads away first.
+
+    Without the parked cells the distances that guide the search ran through the parked robot,
+    so no plan made progress within the window, and the robot waited beside it for ever.
+    """
+    from acodwa_env.grid import OccupancyGrid
+
+    occ = np.ones((5, 9), dtype=bool)  # [y, x]: two corridors joined at both ends
+    occ[1, 1:8] = occ[3, 1:8] = False
+    occ[2, 1] = occ[2, 7] = False
+    room = OccupancyGrid(occ, resolution=1.0)
+    tasks = {0: FleetTask((4, 1), (1, 1))}
+    parked = [(3, 1)]
+    alone = PrioritizedPlanner(room, window=4)
+    alone.plan(tasks, blocked=parked)
+    assert alone.fallbacks == [0]  # by the floor plan's distances every 4-step plan loses ground
+    planner = PrioritizedPlanner(room, window=4)
+    plans = planner.plan(tasks, blocked=parked, parked=parked)
+    assert planner.fallbacks == []
+    path = plans[0]
+    assert (3, 1) not in path and path[1] == (5, 1)  # the way round, away from the goal first
+    assert path[-1] == (1, 1) and (1, 3) in path
+    assert plans == PrioritizedPlanner(room, window=4).plan(tasks, blocked=parked, parked=parked)
+
+
+def test_a_goal_beside_a_parked_robot_is_reached():
+    """Generated tuning layout 1, 16 robots: robot 9's goal block is covered by a parked robot.
+
+    Planned only up to the block beside it, the robot waited 0.77 m from its goal to the end of
+    the episode; it now drives the last stretch on its own and arrives, without a contact.
+    """
+    import acodwa_env
+    from acodwa_env.policy import agent_seed
+    from baselines.registry import make_policy
+
+    env = acodwa_env.parallel_env(
+        layout="generated:1", n_robots=16, fleet_channel=True, max_cycles=600,
+        tasks={"min_distance": 10.0}, obstacles={"n_workers": 4},
+    )  # fmt: skip
+    obs, _ = env.reset(seed=2)
+    pols = {a: make_policy("fleet_prioritized") for a in env.agents}
+    for i, a in enumerate(env.agents):
+        pols[a].reset(env.unwrapped.episode_context(a), seed=agent_seed(2, i))
+    robot_events, arrived, phases = 0, set(), set()
+    while env.agents:
+        actions = {a: pols[a].act(obs[a]) for a in env.agents}
+        phases.add(pols["robot_9"].phase)
+        obs, _, term, _, infos = env.step(actions)
+        robot_events += sum(int(i["collisions_robot"]) for i in infos.values())
+        arrived |= {a for a, t in term.items() if t}
+    assert "robot_9" in arrived and "parked_goal" in phases
+    assert robot_events == 0

@@ -101,12 +101,13 @@ class FleetServer:
             for c in m["blocked"]
         }
         # a robot that stopped publishing (it finished and is parked) stays where it was
-        blocked |= {
+        parked = {
             (int(c[0]), int(c[1]))
             for m in board.values()
             if m.get("step", -1) < step - 1
             for c in m["cells"]
         }
+        blocked |= parked
         # a back-off (a new cell) or a wait that reaches the promotion asks for a new plan
         backoffs = {r: int(m.get("backoffs", 0)) for r, m in board.items()}
         promoted = {r for r, t in tasks.items() if t.waited >= self.planner.promote_after}
@@ -114,7 +115,9 @@ class FleetServer:
         if (goals, blocked, backoffs, promoted) != self._basis or due:
             tasks = _distinct_cells(tasks, self.planner.grid, blocked)
             self.moved = {r: t.cell for r, t in tasks.items() if t.cell != board_cells[r]}
-            self.plans = self.planner.plan(tasks, t0=0, blocked=sorted(blocked))
+            self.plans = self.planner.plan(
+                tasks, t0=0, blocked=sorted(blocked), parked=sorted(parked)
+            )
             self._basis = (goals, blocked, backoffs, promoted)
             self._planned_at = step
             self.version += 1
@@ -268,6 +271,7 @@ class FleetPolicy:
         self.waiting_on: int | None = None
         self.longest_wait = 0
         self._wait_run = 0
+        self._parked_leg = False  # driving the last stretch to a goal beside a parked robot
         self.phase = "no_plan"
         self.phase_steps: dict[str, int] = {}
         angles = np.asarray(context.ray_angles, dtype=np.float64)
@@ -416,6 +420,11 @@ class FleetPolicy:
         observation: Mapping[str, NDArray[np.float32]],
     ) -> NDArray[np.float32]:
         """Drives along the claimed cells; sets :attr:`phase`."""
+        if self._parked_leg:  # on the way to a goal beside a parked robot (it may leave the cell)
+            at_end = self._next_after(plan, self.route[-1][1]) is None and len(self.route) == 1
+            if at_end and self.goal_cell in self._parked_cells():
+                return self._parked_goal_leg(pose)
+            self._parked_leg = False
         cells = [cell for cell, _ in self.route]
         if self._behind is not None and self._behind not in cells:
             cells = [self._behind, *cells]
@@ -432,6 +441,9 @@ class FleetPolicy:
             nxt = self._next_after(plan, self.route[-1][1])
             if nxt is None and self.route[-1][0] == self.goal_cell:
                 return self._final_leg(pose)
+            if nxt is None and len(self.route) == 1 and self._goal_beside_parked(pose):
+                self._parked_leg = True
+                return self._parked_goal_leg(pose)
             if nxt is None or len(self.route) > 1:
                 self.phase = "stopped"
                 return self._command(0.0, 0.0)
@@ -866,6 +878,61 @@ class FleetPolicy:
         self.phase = "drive"
         return self._command(min(0.3, dist), self._stoppable_spin(alpha) * math.copysign(1, alpha))
 
+    def _parked_cells(self) -> set[Cell]:
+        """The cells of the robots that stopped publishing (finished, parked for good)."""
+        step = self.step - 1
+        return {
+            (int(k[0]), int(k[1]))
+            for agent, m in self.channel.read().items()
+            if agent != self.context.agent and m.get("step", -1) < step - 1
+            for k in m["cells"]
+        }
+
+    def _goal_beside_parked(self, pose: NDArray[np.float64]) -> bool:
+        """Whether the goal's cell is held for good by a parked robot and the goal is near.
+
+        The planner does not plan into a cell a parked robot covers (``blocked_goals``); the
+        goal itself can still be free (goals keep ``goal_spacing`` apart, but the 1 m blocks of
+        a 0.5 m floor plan can put two goals in one block or a parked body into the next).
+        Waiting for a robot that will never leave is no plan: the robot drives the last
+        stretch on its own (:meth:`_parked_goal_leg`) when the goal is within ``PARKED_REACH``.
+        """
+        if float(np.hypot(*(self._goal - pose[:2]))) > PARKED_REACH:
+            return False
+        return self.goal_cell in self._parked_cells()
+
+    def _parked_goal_leg(self, pose: NDArray[np.float64]) -> NDArray[np.float32]:
+        """Turns to the goal and creeps to it, while the next 10 cm keep clear of everything.
+
+        The run is checked as a manoeuvre's (:meth:`_run_clear`): shelves, the other robots'
+        published footprints (``TURN_CLEARANCE``), the workers on the lidar
+        (``WORKER_CLEARANCE``) and the cells the other robots that still drive cover or claim.
+        """
+        d = self._goal - pose[:2]
+        dist = float(np.hypot(*d))
+        if dist < 0.05:
+            self.phase = "stopped"
+            return self._command(0.0, 0.0)
+        alpha = float(wrap_angle(math.atan2(d[1], d[0]) - pose[2]))
+        if abs(alpha) > 0.15 or self._turning:
+            return self._turn_towards(pose, self._goal, aligned="stopped")
+        step = min(0.1, dist)
+        u = np.linspace(0.0, step, 4)[1:, None]
+        heading = math.atan2(d[1], d[0])
+        poses = np.column_stack(
+            [pose[0] + u[:, 0] * math.cos(heading), pose[1] + u[:, 0] * math.sin(heading),
+             np.full(len(u), pose[2])]
+        )  # fmt: skip
+        robots = self._robot_poses(near=pose[:2], within=2.5)
+        workers = self._worker_points(pose, 1.5)
+        taken = self._cells_of_others() - self._parked_cells()
+        if not self._run_clear(poses, robots, workers, (TURN_CLEARANCE, WORKER_CLEARANCE),
+                               taken, self._cells_held(pose)):  # fmt: skip
+            self.phase = "stopped"
+            return self._command(0.0, 0.0)
+        self.phase = "parked_goal"
+        return self._command(min(0.3, dist), self._stoppable_spin(alpha) * math.copysign(1, alpha))
+
     def _turn_towards(
         self, pose: NDArray[np.float64], target: NDArray[np.float64], *, aligned: str
     ) -> NDArray[np.float32]:
@@ -978,7 +1045,8 @@ class FleetPolicy:
         ``turn`` (turning in place), ``creep`` (straight on, slowly, while a turn is held),
         ``manoeuvre`` (a short turn and straight run that frees a held turn or lane),
         ``turn_guard`` (a turn in place held back by a robot
-        reaching into its circle), ``stopped`` (on the stop point), ``dependency_wait``
+        reaching into its circle), ``stopped`` (on the stop point), ``parked_goal`` (the last
+        stretch to a goal whose cell a parked robot holds), ``dependency_wait``
         (stopped because the next cell was refused), ``worker_stop`` and ``no_plan``.
         """
         return {
@@ -1254,6 +1322,8 @@ class FleetPolicy:
 
 #: The least gap a turn in place keeps to another robot's published footprint, m.
 TURN_CLEARANCE = 0.02
+#: Farthest goal (m) a robot drives to on its own when a parked robot holds the goal's cell.
+PARKED_REACH = 1.5
 #: The least gap a turn in place keeps to a shelf, m (a turn in place about the centre moves it
 #: by millimetres; 2 cm held robots at shelf-lined cells that turned there clear of the shelf).
 SHELF_CLEARANCE = 0.005

@@ -102,6 +102,8 @@ class PrioritizedPlanner:
         self._rows: list[list[int]] = self.table.tolist()
         self._dist: dict[int, NDArray[np.int64]] = {}
         self._dist_list: dict[int, list[int]] = {}
+        self._static: dict[int, NDArray[np.int64]] = {}  # without parked robots (_check)
+        self._closed: frozenset[int] = frozenset()  # the parked cells of the distance tables
         #: robots whose plan had to fall back to waiting in the last call (after the retries)
         self.fallbacks: list[int] = []
         #: robots whose goal another robot holds (parked on it) or a worker blocks, in the last
@@ -123,7 +125,11 @@ class PrioritizedPlanner:
         return promoted + [r for r in ranked if r not in promoted]
 
     def plan(
-        self, tasks: Mapping[int, FleetTask], t0: int = 0, blocked: Sequence[Cell] = ()
+        self,
+        tasks: Mapping[int, FleetTask],
+        t0: int = 0,
+        blocked: Sequence[Cell] = (),
+        parked: Sequence[Cell] = (),
     ) -> dict[int, list[Cell]]:
         """One replan of the whole fleet.
 
@@ -132,6 +138,11 @@ class PrioritizedPlanner:
             t0: the current step.
             blocked: cells that no plan may enter within the window (a worker standing there,
                 as the robots' sensors report it); a robot standing on one leaves it.
+            parked: cells blocked for good (robots that finished and stay parked; give them in
+                ``blocked`` too): the distances that guide the search and the path beyond the
+                window go around them, so that a detour that first leads away from the goal
+                counts as progress. Without them a robot whose shortest path ran through a
+                parked robot found no plan and waited beside it to the end.
 
         Returns:
             robot id -> its cells, one per step from ``t0``.
@@ -142,6 +153,9 @@ class PrioritizedPlanner:
         w = self.grid.width
         flat = {r: t.cell[1] * w + t.cell[0] for r, t in tasks.items()}
         self._check(tasks, flat)
+        closed = frozenset(iy * w + ix for ix, iy in parked) - set(flat.values())
+        if closed != self._closed:  # the distance tables go around the parked robots
+            self._closed, self._dist, self._dist_list = closed, {}, {}
         order = self.order(tasks)
         pairs: dict[int, int] = {}
         best: tuple[list[int], dict[int, list[Cell]]] | None = None
@@ -176,11 +190,11 @@ class PrioritizedPlanner:
             held |= set(best[0])
             best = self._plan_in_order(tasks, flat, order, t0, pairs, blocked, held)
         self.fallbacks = best[0]
-        parked = {t.cell: r for r, t in tasks.items() if t.goal == t.cell and not t.committed}
+        on_goal = {t.cell: r for r, t in tasks.items() if t.goal == t.cell and not t.committed}
         self.blocked_goals = sorted(
             r
             for r, t in tasks.items()
-            if parked.get(t.goal, r) != r or t.goal in set(map(tuple, blocked))
+            if on_goal.get(t.goal, r) != r or t.goal in set(map(tuple, blocked))
         )
         return best[1]
 
@@ -310,9 +324,16 @@ class PrioritizedPlanner:
         return [flat_cell, *(iy * w + ix for ix, iy in task.committed)]
 
     def _distances(self, goal: int) -> NDArray[np.int64]:
+        """Steps to ``goal`` around the parked robots of the current call."""
         if goal not in self._dist:
-            self._dist[goal] = distances_to(self.table, goal)
+            self._dist[goal] = distances_to(self.table, goal, self._closed)
         return self._dist[goal]
+
+    def _static_distances(self, goal: int) -> NDArray[np.int64]:
+        """Steps to ``goal`` over the floor plan alone."""
+        if goal not in self._static:
+            self._static[goal] = distances_to(self.table, goal)
+        return self._static[goal]
 
     def _distance_list(self, goal: int) -> list[int]:
         if goal not in self._dist_list:
@@ -333,7 +354,7 @@ class PrioritizedPlanner:
                 if not self.grid.is_free(cell):
                     raise TaskError(f"robot {r}: {what} {cell} is blocked or off the grid")
             goal = t.goal[1] * self.grid.width + t.goal[0]
-            if self._distances(goal)[flat[r]] < 0:
+            if self._static_distances(goal)[flat[r]] < 0:
                 raise TaskError(f"robot {r}: goal {t.goal} is unreachable from {t.cell}")
 
 

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import heapq
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -48,16 +48,23 @@ def neighbour_table_4(grid: OccupancyGrid) -> NDArray[np.int64]:
     return table
 
 
-def distances_to(table: NDArray[np.int64], goal: int) -> NDArray[np.int64]:
-    """Steps from every cell to ``goal`` over the 4-connected moves (-1 where unreachable)."""
+def distances_to(
+    table: NDArray[np.int64], goal: int, closed: Collection[int] = ()
+) -> NDArray[np.int64]:
+    """Steps from every cell to ``goal`` over the 4-connected moves (-1 where unreachable).
+
+    ``closed`` cells (flat) are not passed through (robots parked there for good); the goal
+    itself is always the origin of the search.
+    """
     dist = np.full(table.shape[0], -1, dtype=np.int64)
     dist[goal] = 0
     todo = deque([goal])
     rows = table[:, :4].tolist()
+    shut = set(closed)
     while todo:
         c = todo.popleft()
         for n in rows[c]:  # the 4-connected moves are symmetric
-            if n >= 0 and dist[n] < 0:
+            if n >= 0 and dist[n] < 0 and n not in shut:
                 dist[n] = dist[c] + 1
                 todo.append(n)
     return dist
