@@ -481,6 +481,50 @@ def deadlock_time(
     return float(np.count_nonzero(stuck) * dt)
 
 
+def path_goal_distances(
+    grid: OccupancyGrid, positions: ArrayLike, goals: ArrayLike
+) -> NDArray[np.float64]:
+    """The distance along the floor plan to the goal in force, per sample, m.
+
+    The geodesic of :class:`acodwa_env.env.rewards.GoalDistance` (8-connected cells, then the
+    straight line from the nearest of the 3 x 3 cells around the point), one Dijkstra field per
+    distinct goal; the straight-line distance where the goal cannot be reached from the point.
+
+    Args:
+        grid: the floor plan.
+        positions: (n, 2|3) positions.
+        goals: (n, 2) goals, or one (2,) goal.
+    """
+    from acodwa_env.env.rewards import GoalDistance
+
+    p = as_points(positions)
+    g = np.broadcast_to(np.asarray(goals, dtype=np.float64)[..., :2], p.shape)
+    out = np.hypot(p[:, 0] - g[:, 0], p[:, 1] - g[:, 1])
+    if not len(p):
+        return out
+    fields = GoalDistance(grid)
+    res, (ox, oy) = grid.resolution, grid.origin
+    h, w = grid.occupied.shape
+    cells = np.floor((g - np.array([ox, oy])) / res).astype(np.int64)
+    here = np.floor((p - np.array([ox, oy])) / res).astype(np.int64)
+    for cell in np.unique(cells, axis=0):
+        rows = np.flatnonzero((cells == cell).all(axis=1))
+        if not grid.is_free((int(cell[0]), int(cell[1]))):
+            continue
+        f = fields.field((int(cell[0]), int(cell[1])))
+        best = np.full(len(rows), np.inf)
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                nx, ny = here[rows, 0] + dx, here[rows, 1] + dy
+                ok = (nx >= 0) & (ny >= 0) & (nx < w) & (ny < h)
+                d = np.full(len(rows), np.inf)
+                cx, cy = ox + (nx[ok] + 0.5) * res, oy + (ny[ok] + 0.5) * res
+                d[ok] = f[ny[ok], nx[ok]] + np.hypot(p[rows[ok], 0] - cx, p[rows[ok], 1] - cy)
+                best = np.minimum(best, d)
+        out[rows] = np.where(np.isfinite(best), best, out[rows])
+    return out
+
+
 def longest_stall(
     distance_to_goal: ArrayLike,
     active: ArrayLike,
@@ -492,9 +536,11 @@ def longest_stall(
     """The longest single stuck stretch, s: the longest run of :func:`stuck_intervals`.
 
     Where :func:`deadlock_time` sums every stuck stretch of an episode, this is the longest one
-    alone: the "no robot waits more than 20 s" figure of ``docs/evaluation.md``. It counts a
+    alone: the "no robot waits more than 20 s" figure of ``docs/algorithms.md`` §4. It counts a
     robot that stands for any reason (waiting for another robot, for a worker, with no plan,
-    turning on the spot) and is measured the same way for every policy.
+    turning on the spot) and is measured the same way for every policy. The evaluation gives it
+    the distances along the floor plan (:func:`path_goal_distances`), so that a robot driving
+    round a shelf block, which gains nothing on the straight line for a while, is not stuck.
 
     Args: as :func:`deadlock_time`.
 

@@ -11,8 +11,8 @@ Every number comes from the run folder's ``results.csv`` (per-episode means over
   tasks completed and the deadlock time, the episodes with a robot-robot event, the longest
   single dependency wait of any robot (``longest_dependency_wait_steps`` times the control
   period ``--dt``, 0.1 s by default; the coordinated fleet only) and the longest stall of any
-  robot (``longest_stall``: under 0.2 m of progress in 5 s with the goal unreached, whatever
-  the cause: a wait, no plan, a worker; every policy);
+  robot (``longest_stall``: under 0.2 m of progress along the floor plan in 5 s with the goal
+  unreached, whatever the cause: a wait, no plan, a worker; every policy);
 - the paired comparisons, stratified by scenario, with Holm's correction over all of them:
   the coordinated baseline against the reactive stack with the most tasks per robot (tasks,
   expected higher), and every ``<stack>+priority`` against ``<stack>`` (robot-robot events and

@@ -292,6 +292,31 @@ def test_longest_stall_is_the_longest_stuck_stretch_alone():
         m.longest_stall(d, active, 0.0)
 
 
+def test_a_detour_round_a_wall_is_progress_along_the_floor_plan():
+    from acodwa_env.grid import OccupancyGrid
+
+    occ = np.zeros((12, 12), dtype=bool)  # [y, x], 1 m cells; a wall x = 6, y = 0..9
+    occ[:10, 6] = True
+    grid = OccupancyGrid(occ, resolution=1.0)
+    goal = (8.5, 0.5)
+    # the robot drives up beside the wall from (4.5, 0.5) to (4.5, 10.5) at 0.5 m/s: away from
+    # the goal on the straight line, towards it along the floor plan (round the wall's top)
+    y = 0.5 + 0.05 * np.arange(201)
+    xy = np.column_stack([np.full(201, 4.5), y])
+    planar = m.goal_distances(xy, goal)
+    along = m.path_goal_distances(grid, xy, goal)
+    assert along[0] > planar[0] + 5.0 and np.all(np.diff(along) < 0)
+    active = np.ones(201, bool)
+    dt = 0.1
+    assert m.longest_stall(planar, active, dt) == pytest.approx(20.0)
+    assert m.longest_stall(along, active, dt) == 0.0
+    # standing still beside the wall is a stall either way
+    still = np.repeat(xy[:1], 201, axis=0)
+    assert m.longest_stall(m.path_goal_distances(grid, still, goal), active, dt) == pytest.approx(
+        20.0
+    )
+
+
 def test_turn_definition_states_the_pipeline_constants():
     text = m.turn_definition()
     for part in ("1 cm", "0.15 m", "30 degrees", "0.5 m"):

@@ -434,7 +434,7 @@ def robot_row(
             success, t_arrive if t_arrive is not None else math.inf, l_star, v_max
         ),
         "deadlock_time": m.deadlock_time(dist, active, dt),
-        "longest_stall": m.longest_stall(dist, active, dt),
+        "longest_stall": m.longest_stall(m.path_goal_distances(grid, poses, goals), active, dt),
         "turns": turns.turns,
         "in_place_rotations": turns.in_place_rotations,
         "heading_change": turns.heading_change,
