@@ -423,7 +423,7 @@ class FleetPolicy:
         if self._parked_leg:  # on the way to a goal beside a parked robot (it may leave the cell)
             at_end = self._next_after(plan, self.route[-1][1]) is None and len(self.route) == 1
             if at_end and self.goal_cell in self._parked_cells():
-                return self._parked_goal_leg(pose)
+                return self._final_leg(pose, beside_parked=True)
             self._parked_leg = False
         cells = [cell for cell, _ in self.route]
         if self._behind is not None and self._behind not in cells:
@@ -443,7 +443,7 @@ class FleetPolicy:
                 return self._final_leg(pose)
             if nxt is None and len(self.route) == 1 and self._goal_beside_parked(pose):
                 self._parked_leg = True
-                return self._parked_goal_leg(pose)
+                return self._final_leg(pose, beside_parked=True)
             if nxt is None or len(self.route) > 1:
                 self.phase = "stopped"
                 return self._command(0.0, 0.0)
@@ -862,10 +862,15 @@ class FleetPolicy:
         self._held_run = 0
         return self._command(0.0, 0.0)
 
-    def _final_leg(self, pose: NDArray[np.float64]) -> NDArray[np.float32]:
-        """From the goal cell's centre to the goal itself, slowly.
+    def _final_leg(
+        self, pose: NDArray[np.float64], *, beside_parked: bool = False
+    ) -> NDArray[np.float32]:
+        """From the goal cell's centre to the goal itself, slowly: a turn, then a straight run.
 
         The goal of a task can lie off the planning grid (a pick-up face on a 0.5 m floor plan).
+        ``beside_parked``: from the cell beside a goal whose cell a parked robot holds
+        (:meth:`_goal_beside_parked`); the robot moves on only while the next 10 cm of the run
+        keep clear (:meth:`_goal_run_clear`), and the phase is ``parked_goal``.
         """
         d = self._goal - pose[:2]
         dist = float(np.hypot(*d))
@@ -875,7 +880,10 @@ class FleetPolicy:
         alpha = float(wrap_angle(math.atan2(d[1], d[0]) - pose[2]))
         if abs(alpha) > 0.15 or self._turning:
             return self._turn_towards(pose, self._goal, aligned="stopped")
-        self.phase = "drive"
+        if beside_parked and not self._goal_run_clear(pose, math.atan2(d[1], d[0]), dist):
+            self.phase = "stopped"
+            return self._command(0.0, 0.0)
+        self.phase = "parked_goal" if beside_parked else "drive"
         return self._command(min(0.3, dist), self._stoppable_spin(alpha) * math.copysign(1, alpha))
 
     def _parked_cells(self) -> set[Cell]:
@@ -895,43 +903,29 @@ class FleetPolicy:
         goal itself can still be free (goals keep ``goal_spacing`` apart, but the 1 m blocks of
         a 0.5 m floor plan can put two goals in one block or a parked body into the next).
         Waiting for a robot that will never leave is no plan: the robot drives the last
-        stretch on its own (:meth:`_parked_goal_leg`) when the goal is within ``PARKED_REACH``.
+        stretch on its own (:meth:`_final_leg`) when the goal is within ``PARKED_REACH``.
         """
         if float(np.hypot(*(self._goal - pose[:2]))) > PARKED_REACH:
             return False
         return self.goal_cell in self._parked_cells()
 
-    def _parked_goal_leg(self, pose: NDArray[np.float64]) -> NDArray[np.float32]:
-        """Turns to the goal and creeps to it, while the next 10 cm keep clear of everything.
+    def _goal_run_clear(self, pose: NDArray[np.float64], heading: float, dist: float) -> bool:
+        """Whether the next 10 cm (at most ``dist``) along ``heading`` keep clear of everything.
 
-        The run is checked as a manoeuvre's (:meth:`_run_clear`): shelves, the other robots'
-        published footprints (``TURN_CLEARANCE``), the workers on the lidar
-        (``WORKER_CLEARANCE``) and the cells the other robots that still drive cover or claim.
+        Checked as a manoeuvre's run (:meth:`_run_clear`): shelves, the other robots' published
+        footprints (``TURN_CLEARANCE``), the workers on the lidar (``WORKER_CLEARANCE``) and the
+        cells of the robots that still drive (a parked robot's cells are the goal's own).
         """
-        d = self._goal - pose[:2]
-        dist = float(np.hypot(*d))
-        if dist < 0.05:
-            self.phase = "stopped"
-            return self._command(0.0, 0.0)
-        alpha = float(wrap_angle(math.atan2(d[1], d[0]) - pose[2]))
-        if abs(alpha) > 0.15 or self._turning:
-            return self._turn_towards(pose, self._goal, aligned="stopped")
-        step = min(0.1, dist)
-        u = np.linspace(0.0, step, 4)[1:, None]
-        heading = math.atan2(d[1], d[0])
+        u = np.linspace(0.0, min(0.1, dist), 4)[1:]
         poses = np.column_stack(
-            [pose[0] + u[:, 0] * math.cos(heading), pose[1] + u[:, 0] * math.sin(heading),
+            [pose[0] + u * math.cos(heading), pose[1] + u * math.sin(heading),
              np.full(len(u), pose[2])]
         )  # fmt: skip
         robots = self._robot_poses(near=pose[:2], within=2.5)
         workers = self._worker_points(pose, 1.5)
         taken = self._cells_of_others() - self._parked_cells()
-        if not self._run_clear(poses, robots, workers, (TURN_CLEARANCE, WORKER_CLEARANCE),
-                               taken, self._cells_held(pose)):  # fmt: skip
-            self.phase = "stopped"
-            return self._command(0.0, 0.0)
-        self.phase = "parked_goal"
-        return self._command(min(0.3, dist), self._stoppable_spin(alpha) * math.copysign(1, alpha))
+        floors = (TURN_CLEARANCE, WORKER_CLEARANCE)
+        return self._run_clear(poses, robots, workers, floors, taken, self._cells_held(pose))
 
     def _turn_towards(
         self, pose: NDArray[np.float64], target: NDArray[np.float64], *, aligned: str
