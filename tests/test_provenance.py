@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -122,3 +123,25 @@ def test_suites_use_evaluation_seeds_only():
             assert {"warehouse-10-20-10-2-1", "warehouse-10-20-10-2-2"} <= layouts
             generated = {int(x.split(":")[1]) for x in layouts if x.startswith("generated:")}
             assert generated and generated <= set(EVALUATION_SEEDS), generated
+
+
+def test_the_navigation_suite_covers_the_maps_and_tasks_it_promises():
+    exp, path = load_experiment(ROOT / "configs" / "experiments" / "navigation.yaml")
+    envs = scenario_configs(exp, path)
+    single = [sc for sc in exp.scenarios if envs[sc].n_robots == 1]
+    assert sum(len(exp.seed_list(sc)) for sc in single) >= 200
+    layouts = {envs[sc].layout for sc in single}
+    generated = {int(x.split(":")[1]) for x in layouts if x.startswith("generated:")}
+    assert len(generated) >= 10 and generated <= set(EVALUATION_SEEDS)
+    assert {"paper_30x30", "warehouse-10-20-10-2-1", "warehouse-10-20-10-2-2"} <= layouts
+    assert {envs[sc].n_robots for sc in exp.scenarios} == {1, 8, 16}
+    for sc in exp.scenarios:
+        assert all(1000 <= s < 10_000 for s in exp.seed_list(sc)), sc
+    # its layout seeds are used by no other experiment file
+    others = set()
+    for f in (ROOT / "configs" / "experiments").glob("*.yaml"):
+        if f.stem != "navigation":
+            others |= set(re.findall(r"generated:(\d+)", f.read_text()))
+    assert not {str(k) for k in generated} & others
+    labels = [p.name for p in exp.policies]
+    assert {"aco_dwa", "aco_dwa_fixed", "astar_dwa", "aco", "ga", "dwa"} <= set(labels)
