@@ -145,3 +145,31 @@ def test_the_navigation_suite_covers_the_maps_and_tasks_it_promises():
     assert not {str(k) for k in generated} & others
     labels = [p.name for p in exp.policies]
     assert {"aco_dwa", "aco_dwa_fixed", "astar_dwa", "aco", "ga", "dwa"} <= set(labels)
+
+
+def test_the_navigation_report_checks_what_it_prints(tmp_path, capsys):
+    from baselines.evaluation.recorder import COLUMNS, rows_to_csv
+
+    nav = load_script("navigation_report")
+
+    def row(scenario, policy, seed, robot, n, success, static=0, rr=0, stall=0.0):
+        r = dict.fromkeys(COLUMNS, "")
+        r.update(scenario=scenario, policy=policy, seed=seed, robot=robot, n_robots=n,
+                 status="ok", success=int(success), collisions_static=static,
+                 collisions_robot=rr, collisions_obstacle=0, longest_stall=stall)  # fmt: skip
+        return r
+
+    rows = [row("gen1008_single", "aco", s, "robot_0", 1, True) for s in range(100)]
+    rows += [row("gen1008_single", "aco_dwa", s, "robot_0", 1, s != 0, stall=25.0 * (s == 0))
+             for s in range(100)]  # fmt: skip
+    rows += [row("paper_r8", "aco_dwa", 1000, f"robot_{i}", 8, True, rr=int(i == 0))
+             for i in range(8)]  # fmt: skip
+    header = rows_to_csv([dict(zip(COLUMNS, COLUMNS, strict=True))], COLUMNS)
+    (tmp_path / "results.csv").write_bytes(header + rows_to_csv(rows, COLUMNS))
+    assert nav.main([str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "| aco | all | 100 | 1.000 | 1.000 | 0.0 |" in out
+    assert "aco: one robot: success 1.000 >= 0.99: **met**" in out
+    assert "aco_dwa: one robot: success 0.990 >= 0.99: **met**" in out
+    assert "aco_dwa: fleets: robot-robot 0.125 <= 0.05: **not met**" in out
+    assert "aco_dwa: fleets: shelf/wall 0.000 <= 0.02: **met**" in out
