@@ -499,30 +499,11 @@ def path_goal_distances(
 
     p = as_points(positions)
     g = np.broadcast_to(np.asarray(goals, dtype=np.float64)[..., :2], p.shape)
-    out = np.hypot(p[:, 0] - g[:, 0], p[:, 1] - g[:, 1])
+    straight = np.hypot(p[:, 0] - g[:, 0], p[:, 1] - g[:, 1])
     if not len(p):
-        return out
-    fields = GoalDistance(grid)
-    res, (ox, oy) = grid.resolution, grid.origin
-    h, w = grid.occupied.shape
-    cells = np.floor((g - np.array([ox, oy])) / res).astype(np.int64)
-    here = np.floor((p - np.array([ox, oy])) / res).astype(np.int64)
-    for cell in np.unique(cells, axis=0):
-        rows = np.flatnonzero((cells == cell).all(axis=1))
-        if not grid.is_free((int(cell[0]), int(cell[1]))):
-            continue
-        f = fields.field((int(cell[0]), int(cell[1])))
-        best = np.full(len(rows), np.inf)
-        for dx in (-1, 0, 1):
-            for dy in (-1, 0, 1):
-                nx, ny = here[rows, 0] + dx, here[rows, 1] + dy
-                ok = (nx >= 0) & (ny >= 0) & (nx < w) & (ny < h)
-                d = np.full(len(rows), np.inf)
-                cx, cy = ox + (nx[ok] + 0.5) * res, oy + (ny[ok] + 0.5) * res
-                d[ok] = f[ny[ok], nx[ok]] + np.hypot(p[rows[ok], 0] - cx, p[rows[ok], 1] - cy)
-                best = np.minimum(best, d)
-        out[rows] = np.where(np.isfinite(best), best, out[rows])
-    return out
+        return straight
+    along = GoalDistance(grid).along(p, g)
+    return np.where(np.isfinite(along), along, straight)
 
 
 def longest_stall(

@@ -81,13 +81,39 @@ class GoalDistance:
                 self._stack_cells = cells
             self._stack_goals = key
         return _geodesic(
-            np.ascontiguousarray(xy, dtype=np.float64), goals, self._stack, g.resolution,
-            g.origin[0], g.origin[1],
+            np.ascontiguousarray(xy, dtype=np.float64), self._stack, np.arange(len(xy)),
+            g.resolution, g.origin[0], g.origin[1],
+        )  # fmt: skip
+
+    def along(self, xy: NDArray[np.float64], goals: NDArray[np.float64]) -> NDArray[np.float64]:
+        """As :meth:`distance`, for many points that share a few goals (a trajectory's).
+
+        One field per distinct goal cell rather than one per point; inf where the goal cell is
+        blocked or cannot be reached.
+        """
+        g = self.grid
+        if len(xy) == 0:
+            return np.zeros(0)
+        cells = np.floor(
+            (np.asarray(goals, dtype=np.float64) - np.asarray(g.origin)) / g.resolution
+        )
+        distinct, index = np.unique(cells.astype(np.int64), axis=0, return_inverse=True)
+        h, w = self.shape
+        fields = [
+            self.field((int(c[0]), int(c[1]))) if g.is_free((int(c[0]), int(c[1])))
+            else np.full((h, w), np.inf)
+            for c in distinct
+        ]  # fmt: skip
+        return _geodesic(
+            np.ascontiguousarray(xy, dtype=np.float64), np.stack(fields),
+            np.ascontiguousarray(index.ravel(), dtype=np.int64), g.resolution, g.origin[0],
+            g.origin[1],
         )  # fmt: skip
 
 
 @nb.njit(cache=True)
-def _geodesic(xy, goals, stack, res, ox, oy):
+def _geodesic(xy, stack, index, res, ox, oy):
+    # point i reads the field stack[index[i]]
     n = xy.shape[0]
     h, w = stack.shape[1], stack.shape[2]
     out = np.empty(n)
@@ -100,7 +126,7 @@ def _geodesic(xy, goals, stack, res, ox, oy):
                 nx = cx + dx
                 ny = cy + dy
                 if 0 <= nx < w and 0 <= ny < h:
-                    f = stack[i, ny, nx]
+                    f = stack[index[i], ny, nx]
                     if np.isfinite(f):
                         wx = ox + (nx + 0.5) * res
                         wy = oy + (ny + 0.5) * res
