@@ -101,12 +101,7 @@ class FleetServer:
             for c in m["blocked"]
         }
         # a robot that stopped publishing (it finished and is parked) stays where it was
-        parked = {
-            (int(c[0]), int(c[1]))
-            for m in board.values()
-            if m.get("step", -1) < step - 1
-            for c in m["cells"]
-        }
+        parked = parked_cells(board, step)
         blocked |= parked
         # a back-off (a new cell) or a wait that reaches the promotion asks for a new plan
         backoffs = {r: int(m.get("backoffs", 0)) for r, m in board.items()}
@@ -147,6 +142,20 @@ class FleetServer:
             if any(plan[s] == cell for s in range(done, min(index, len(plan)))):
                 return other
         return None
+
+
+def parked_cells(board: Mapping[str, Mapping[str, Any]], step: int) -> set[Cell]:
+    """The cells of the robots that stopped publishing before step ``step - 1``.
+
+    A robot that finished stays parked where it stands and publishes no more; the cells it
+    last covered are held for good (the server's ``parked`` cells of the planner).
+    """
+    return {
+        (int(c[0]), int(c[1]))
+        for m in board.values()
+        if m.get("step", -1) < step - 1
+        for c in m["cells"]
+    }
 
 
 def _distinct_cells(
@@ -887,14 +896,8 @@ class FleetPolicy:
         return self._command(min(0.3, dist), self._stoppable_spin(alpha) * math.copysign(1, alpha))
 
     def _parked_cells(self) -> set[Cell]:
-        """The cells of the robots that stopped publishing (finished, parked for good)."""
-        step = self.step - 1
-        return {
-            (int(k[0]), int(k[1]))
-            for agent, m in self.channel.read().items()
-            if agent != self.context.agent and m.get("step", -1) < step - 1
-            for k in m["cells"]
-        }
+        """The cells of the robots parked for good, as the server counts them this step."""
+        return parked_cells(self.channel.read(), self.step - 1)
 
     def _goal_beside_parked(self, pose: NDArray[np.float64]) -> bool:
         """Whether the goal's cell is held for good by a parked robot and the goal is near.
