@@ -85,6 +85,7 @@ class TrackerBase:
         target, final = follower.point_ahead(self.lookahead)
         ahead = follower.path_ahead(self.local_path_length)
         lim = ctx.robot.limits
+        # corners read one vertex at a time (corner_span 0), as when the checkpoints were trained
         cap = speed_cap(
             pose[:2], follower.goal, ahead, lim, ctx.goal_tolerance, self.corner_speed,
             self.corner_margin,

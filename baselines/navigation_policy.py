@@ -84,14 +84,20 @@ def speed_cap(
     goal_tolerance: float,
     corner_speed: float = 0.8,
     corner_margin: float = 0.0,
+    corner_span: float = 0.0,
 ) -> float:
     """Highest speed from which the robot can still slow down for the goal and the turns ahead.
 
-    The goal asks for √(2·a_brake·max(d_goal − tol/2, 0)); a path vertex at distance d that turns
+    The goal asks for √(2·a_brake·max(d_goal − tol/2, 0)); a corner at distance d that turns
     by Δψ ≥ 30° asks for √(v_c² + 2·a_brake·d) with v_c = corner_speed·(π/2)/|Δψ| (0.8 m/s at
     90°), with d shortened by ``corner_margin`` (a turn at the corner speed starts before the
     vertex: with α = 3 rad/s² a 90° turn takes ~1.4 s, ~0.6 m each side of it at 0.8 m/s).
-    Not part of the paper: a DWA with min-max normalised velocity never slows down by itself.
+    A corner's |Δψ| is the sum of the absolute vertex turns within ``corner_span`` metres from
+    its first vertex (0: each vertex alone): a grid path turns 90° as two 45° vertices one
+    diagonal step apart, which one vertex at a time reads as two 45° corners and a corner speed
+    of twice 0.8 m/s; a jog to the next lane (45° one way, 45° back) is two turns as well
+    (docs/planners_local.md, "Corners that grid paths split in two"). Not part of the paper: a
+    DWA with min-max normalised velocity never slows down by itself.
 
     Returns:
         The cap in m/s (at most v_max).
@@ -101,9 +107,16 @@ def speed_cap(
     if path is not None and len(path) >= 3:
         seg = np.diff(path, axis=0)
         length = np.hypot(seg[:, 0], seg[:, 1])
-        heading = np.arctan2(seg[:, 1], seg[:, 0])
-        turn = np.abs(wrap_angles(np.diff(heading)))
-        dist = np.cumsum(length)[:-1]
+        if corner_span > 0:  # repeated points (the projection on a vertex) are no segment
+            seg, length = seg[length > 1e-6], length[length > 1e-6]
+        dist = np.cumsum(length)[:-1]  # along the path to each vertex
+        signed = wrap_angles(np.diff(np.arctan2(seg[:, 1], seg[:, 0])))
+        if corner_span > 0:
+            total = np.concatenate([[0.0], np.cumsum(np.abs(signed))])
+            end = np.searchsorted(dist, dist + corner_span, side="right")
+            turn = total[end] - total[:-1]
+        else:
+            turn = np.abs(signed)
         sharp = (turn >= math.radians(30)) & (length[:-1] > 1e-6)
         if sharp.any():
             v_c = np.minimum(corner_speed * (math.pi / 2) / turn[sharp], limits.v_max)
@@ -163,6 +176,8 @@ class NavigationPolicy:
         local_path_length: path length handed to the local controller (critics), m.
         corner_speed: speed at a 90° turn of the path, m/s (see :func:`speed_cap`).
         corner_margin: distance before a path vertex where the corner speed applies, m.
+        corner_span: a corner's turn adds up the vertex turns this far along the path, m
+            (see :func:`speed_cap`; 0: each vertex alone).
         obstacle_source: ``"lidar"``, ``"camera"`` or ``"fused"`` (see
             :mod:`baselines.local_controllers.obstacles`).
         track_obstacles: estimate the velocities of dynamic obstacles (the DWA predicts them).
@@ -210,6 +225,7 @@ class NavigationPolicy:
         local_path_length: float = 8.0,
         corner_speed: float = 0.8,
         corner_margin: float = 0.0,
+        corner_span: float = 1.5,
         obstacle_source: str = "lidar",
         track_obstacles: bool = True,
         tracker: Mapping[str, float] | None = None,
@@ -241,6 +257,9 @@ class NavigationPolicy:
         self.block_radius = block_radius
         self.local_path_length = local_path_length
         self.corner_speed, self.corner_margin = corner_speed, corner_margin
+        if not corner_span >= 0:
+            raise ConfigError(f"corner_span must be >= 0 m, got {corner_span!r}")
+        self.corner_span = corner_span
         self.on_unreachable = on_unreachable
         self.regulated, self.prune_margin = regulated, prune_margin
         if adjust_threshold is not None and not adjust_threshold > 0:
@@ -435,7 +454,7 @@ class NavigationPolicy:
         local_path = self._local_path(pose)
         lim, tol = ctx.robot.limits, ctx.goal_tolerance
         cap = speed_cap(pose[:2], self.goal, local_path, lim, tol, self.corner_speed,
-                        self.corner_margin)  # fmt: skip
+                        self.corner_margin, self.corner_span)  # fmt: skip
         if self.traffic is not None and not final:
             target, traffic_cap = self.traffic.apply(
                 pose, float(vel[0]), target, scan.dynamic_points, scan.dynamic_velocities,

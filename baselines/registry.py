@@ -68,6 +68,9 @@ class NavigationSpec(FrozenConfig):
     local_path_length: float = Field(8.0, gt=0, description="path handed to the critics, m")
     corner_speed: float = Field(0.8, gt=0, description="speed at a 90° path turn, m/s")
     corner_margin: float = Field(0.0, ge=0, description="corner speed this far before it, m")
+    corner_span: float = Field(
+        1.5, ge=0, description="a corner's turn sums the vertex turns this far along it, m"
+    )
     obstacle_source: Literal["lidar", "camera", "fused"] = Field(
         "lidar", description="dynamic obstacles from the lidar, the camera detections, or both"
     )

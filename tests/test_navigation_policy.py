@@ -67,6 +67,28 @@ def test_convergence_iteration_and_speed_cap():
     assert speed_cap(np.zeros(2), np.array([0.1, 0.0]), None, lim, 0.3) == 0.0
 
 
+def test_speed_cap_reads_a_corner_split_over_grid_vertices_as_one_turn():
+    # a grid path turns 90° as two 45° vertices one diagonal step apart: the corner speed is
+    # the 90° one (0.8 m/s), not twice it, once the turns within corner_span are added up
+    lim = acodwa_env.config.RobotConfig().limits
+    goal = np.array([30.0, 0.0])
+    split = np.array([[0.0, 0.0], [0.2, 0.0], [0.7, 0.5], [0.7, 3.0]])
+    one_turn = np.sqrt(0.8**2 + 2 * 1.0 * 0.2)
+    assert speed_cap(np.zeros(2), goal, split, lim, 0.3, corner_span=1.5) == pytest.approx(one_turn)
+    per_vertex = speed_cap(np.zeros(2), goal, split, lim, 0.3)
+    assert per_vertex == pytest.approx(np.sqrt(1.6**2 + 2 * 1.0 * 0.2))
+    # a jog to the next lane turns twice as well; a repeated point (the robot's projection on
+    # a vertex) is no turn; vertices farther apart than the span stay apart
+    jog = np.array([[0.0, 0.0], [0.0, 0.0], [0.2, 0.0], [0.7, 0.5], [1.2, 0.5], [5.0, 0.5]])
+    assert speed_cap(np.zeros(2), goal, jog, lim, 0.3, corner_span=1.5) == pytest.approx(one_turn)
+    apart = np.array([[0.0, 0.0], [0.2, 0.0], [2.2, 2.0], [2.2, 6.0]])
+    assert speed_cap(np.zeros(2), goal, apart, lim, 0.3, corner_span=1.5) == pytest.approx(
+        np.sqrt(1.6**2 + 2 * 1.0 * 0.2)
+    )
+    straight = np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [6.0, 0.0]])
+    assert speed_cap(np.zeros(2), goal, straight, lim, 0.3, corner_span=1.5) == lim.v_max
+
+
 def _corridor_context():
     occ = np.zeros((5, 12), dtype=bool)
     occ[2, 2:10] = True  # a wall splitting a 12 x 5 map into two corridors
