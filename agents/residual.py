@@ -54,6 +54,10 @@ class TrackerBase:
 
     def __init__(self, planner: str = "aco") -> None:
         cfg, params = _planner_with(planner, "tracker", "residual base", "aco")
+        # turns in place beyond 60° and to 60° (no hysteresis), as when the checkpoints were
+        # trained
+        params.setdefault("rotate_threshold", math.pi / 3)
+        params.setdefault("rotate_exit", params["rotate_threshold"])
         self.tracker = PurePursuitTracker(**params)
         nav = cfg.navigation
         self.lookahead, self.local_path_length = nav.lookahead, nav.local_path_length

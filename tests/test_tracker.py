@@ -17,10 +17,38 @@ def test_pure_pursuit_geometry():
     tr.reset(ctx)
     u, w = tr.pursue((5.0, 5.0, 0.0), (6.0, 5.0), None)
     assert u == pytest.approx(1.0) and w == pytest.approx(0.0)
-    u, w = tr.pursue((5.0, 5.0, 0.0), (6.0, 6.0), None)
-    assert w / u == pytest.approx(2 * math.sin(math.pi / 4) / math.sqrt(2))  # κ = 2 sin α / L
+    u, w = tr.pursue((5.0, 5.0, 0.0), (6.0, 5.5), None)
+    alpha = math.atan2(0.5, 1.0)  # 26.6°, under the 30° turn-in-place threshold
+    assert w / u == pytest.approx(2 * math.sin(alpha) / math.hypot(1.0, 0.5))  # κ = 2 sin α / L
     u, w = tr.pursue((5.0, 5.0, 0.0), (4.0, 5.0), None)  # target behind: turn in place
     assert u == 0.0 and abs(w) > 0
+
+
+def test_a_turn_in_place_goes_on_to_the_exit_angle():
+    # 40° off: turn in place; the turn goes on at 20° (above the 15° exit), where a robot that
+    # was not turning drives; at 10° it drives again
+    ctx = open_context()
+    tr = PurePursuitTracker()
+    tr.reset(ctx)
+    target = (6.0, 5.0)
+
+    def off(deg):
+        return (5.0, 5.0, -math.radians(deg))
+
+    assert tr.pursue(off(40), target, None)[0] == 0.0 and tr.turning
+    u, w = tr.pursue(off(20), target, None)
+    assert u == 0.0 and w > 0 and tr.turning
+    u, _ = tr.pursue(off(10), target, None)
+    assert u > 0 and not tr.turning
+    assert tr.pursue(off(20), target, None)[0] > 0  # not turning: 20° is under the threshold
+    tr.pursue(off(40), target, None)
+    tr.reset(ctx)  # a new episode starts out of the turn
+    assert not tr.turning and tr.pursue(off(20), target, None)[0] > 0
+    # rotate_exit = rotate_threshold is the rule without hysteresis
+    plain = PurePursuitTracker(rotate_threshold=math.pi / 3, rotate_exit=math.pi / 3)
+    plain.reset(ctx)
+    assert plain.pursue(off(70), target, None)[0] == 0.0
+    assert plain.pursue(off(50), target, None)[0] > 0
 
 
 def test_slows_for_the_goal():
@@ -58,6 +86,8 @@ def test_follows_a_straight_line_closed_loop():
 def test_bad_parameters():
     with pytest.raises(ConfigError):
         PurePursuitTracker(v_max=0.0)
+    with pytest.raises(ConfigError, match="rotate_exit"):
+        PurePursuitTracker(rotate_threshold=0.3, rotate_exit=0.5)
     assert np.isinf(PurePursuitTracker().time_to_collision((0, 0, 0), 1.0, 0.0, np.zeros((0, 2))))
 
 
@@ -116,7 +146,8 @@ def test_backs_off_after_being_blocked_and_re_approaches():
     kinds = [d.recovery for d in decisions]
     first = kinds.index("backoff")
     assert set(kinds[:first]) == {"stop"} and first == pytest.approx(20, abs=1)  # 2 s blocked
-    turned = [i for i in range(first, len(kinds)) if kinds[i] == "backoff" and decisions[i].w]
+    end = kinds.index(None, first)  # the first back-off's last step
+    turned = [i for i in range(first, end) if decisions[i].w]
     assert turned and abs(math.remainder(poses[turned[-1], 2] - math.pi, 2 * math.pi)) < 0.4
     assert poses[:, 0].min() <= start[0] - 0.45  # drove ~0.5 m away from the wall
     assert None in kinds[first:]  # then it tracked again (re-approach)

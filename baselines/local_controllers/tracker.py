@@ -3,11 +3,17 @@
 The baselines have no local obstacle avoidance (so that "collisions" measures the global planner
 plus a plain executor). The tracker steers towards a look-ahead point on the global path
 (pure pursuit, Coulter 1992: κ = 2·sin α / L_d, ω = u·κ), drives at a speed limit reduced on
-tight curvature, turns in place when the target is behind, and slows down so that it can stop at
-the final goal. Its only use of the lidar is an emergency stop: when the predicted arc of the
-command it wants to execute brings the footprint into contact with any lidar hit within
-``ttc_stop`` = 1 s (time to collision < 1 s), it commands a stop and reports itself ``blocked``;
-the navigation policy replans the global path after 3 s blocked.
+tight curvature, turns in place when the target is more than ``rotate_threshold`` = 30° off the
+heading and keeps turning until it is within ``rotate_exit`` = 15° (a hysteresis), and slows down
+so that it can stop at the final goal. In a 1 m aisle the robot has 0.25 m on each side: one that
+drives off at up to 60° to its lane, or swings into the next aisle on a pure-pursuit arc 50° off
+it, puts its nose into a shelf before the arc has turned it (docs/planners_local.md, "Trackers
+at the corners of 1 m aisles").
+
+Its only use of the lidar is an emergency stop: when the predicted arc of the command it wants
+to execute brings the footprint into contact with any lidar hit within ``ttc_stop`` = 1 s (time
+to collision < 1 s), it commands a stop and reports itself ``blocked``; the navigation policy
+replans the global path after 3 s blocked.
 
 The stop rule agrees with the goal tolerance: the predicted arc ends where the robot stops for
 its goal (the first sample within half the tolerance of it, where the goal's speed cap reaches
@@ -43,6 +49,8 @@ class PurePursuitTracker:
         v_max: speed limit, m/s (at most the robot's v_max).
         k_curvature: speed reduction u = v_max / (1 + k·|κ|).
         rotate_threshold: |α| above which the robot turns in place, rad.
+        rotate_exit: |α| at which a turn in place ends, rad (at most ``rotate_threshold``, which
+            is no hysteresis).
         k_rotate: in-place turn gain, ω = k·α (clipped to ω_max).
         ttc_stop: stop when the predicted contact is closer than this, s.
         inflation: footprint inflation for the contact check, m.
@@ -62,7 +70,8 @@ class PurePursuitTracker:
         *,
         v_max: float = 1.5,
         k_curvature: float = 1.0,
-        rotate_threshold: float = math.pi / 3,
+        rotate_threshold: float = math.pi / 6,
+        rotate_exit: float = math.pi / 12,
         k_rotate: float = 2.0,
         ttc_stop: float = 1.0,
         inflation: float = 0.05,
@@ -78,6 +87,11 @@ class PurePursuitTracker:
                 f"need v_max, ttc_stop, check_dt > 0 and k_curvature >= 0; got {v_max}, "
                 f"{ttc_stop}, {check_dt}, {k_curvature}"
             )
+        if not 0 < rotate_exit <= rotate_threshold:
+            raise ConfigError(
+                f"rotate_exit must be in (0, rotate_threshold = {rotate_threshold}] rad, got "
+                f"{rotate_exit!r}"
+            )
         if recovery_after is not None and not recovery_after > 0:
             raise ConfigError(f"recovery_after must be > 0 s or None, got {recovery_after!r}")
         if not (backoff_distance > 0 and backoff_speed > 0 and recovery_timeout > 0):
@@ -89,6 +103,8 @@ class PurePursuitTracker:
         self.backoff_speed, self.recovery_timeout = backoff_speed, recovery_timeout
         self.v_lim, self.k_curvature = v_max, k_curvature
         self.rotate_threshold, self.k_rotate = rotate_threshold, k_rotate
+        self.rotate_exit = rotate_exit
+        self.turning = False  # in a turn in place (until |α| <= rotate_exit)
         self.ttc_stop, self.check_dt = ttc_stop, check_dt
         self.inflation, self.n_circles = inflation, n_circles
         self.limits = DriveLimits()
@@ -116,20 +132,23 @@ class PurePursuitTracker:
             context.robot.length, context.robot.width, self.inflation, self.n_circles
         )
         self.blocked = False
+        self.turning = False
         self.last = None
         self._reset_recovery()
 
     def pursue(
         self, pose: Sequence[float], target: Sequence[float], goal: Sequence[float] | None
     ) -> tuple[float, float]:
-        """The pure-pursuit command (u, ω) towards ``target``."""
+        """The pure-pursuit command (u, ω) towards ``target`` (updates the turn-in-place state)."""
         dx, dy = target[0] - pose[0], target[1] - pose[1]
         dist = math.hypot(dx, dy)
         alpha = math.remainder(math.atan2(dy, dx) - pose[2], 2 * math.pi)
         w_max = self.limits.w_max
         if dist < 1e-6:
             return 0.0, 0.0
-        if abs(alpha) > self.rotate_threshold:
+        limit = self.rotate_exit if self.turning else self.rotate_threshold
+        self.turning = abs(alpha) > limit
+        if self.turning:
             return 0.0, max(-w_max, min(w_max, self.k_rotate * alpha))
         kappa = 2.0 * math.sin(alpha) / dist
         u = min(self.v_lim, self.limits.v_max) / (1.0 + self.k_curvature * abs(kappa))
