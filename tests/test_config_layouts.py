@@ -250,3 +250,21 @@ def test_with_blocked_blocks_the_cells_of_seen_points_but_keeps_start_and_goal()
     assert not grid.occupied.any()  # the original is unchanged
     assert out.resolution == grid.resolution and out.origin == grid.origin
     assert not grid.with_blocked(np.zeros((0, 2))).occupied.any()
+
+
+def test_the_1m_aisle_tuning_maps_are_the_scripts_output(tmp_path):
+    # configs/maps/aisles_1m is what scripts/aisle_grid_maps.py writes; each map loads as one
+    # connected free region
+    from conftest import ROOT, load_script
+
+    maps = load_script("aisle_grid_maps")
+    maps.main(["--out", str(tmp_path)])
+    shipped = ROOT / "configs" / "maps" / "aisles_1m"
+    names = sorted(p.name for p in tmp_path.glob("*.map"))
+    assert names == sorted(p.name for p in shipped.glob("*.map")) and len(names) == 4
+    for name in names:
+        assert (tmp_path / name).read_text() == (shipped / name).read_text()
+        layout = load_layout(str(shipped / name))
+        free = layout.grid.free_cells()
+        start = (int(free[0][0]), int(free[0][1]))
+        assert layout.grid.reachable_from(start).sum() == len(free)
