@@ -252,16 +252,17 @@ def test_with_blocked_blocks_the_cells_of_seen_points_but_keeps_start_and_goal()
     assert not grid.with_blocked(np.zeros((0, 2))).occupied.any()
 
 
-def test_the_1m_aisle_tuning_maps_are_the_scripts_output(tmp_path):
-    # configs/maps/aisles_1m is what scripts/aisle_grid_maps.py writes; each map loads as one
+def test_the_aisle_grid_tuning_maps_are_the_scripts_output(tmp_path):
+    # configs/maps/aisles_<k>m is what scripts/aisle_grid_maps.py writes; each map loads as one
     # connected free region
     from conftest import ROOT, load_script
 
     maps = load_script("aisle_grid_maps")
     maps.main(["--out", str(tmp_path)])
-    shipped = ROOT / "configs" / "maps" / "aisles_1m"
-    names = sorted(p.name for p in tmp_path.glob("*.map"))
-    assert names == sorted(p.name for p in shipped.glob("*.map")) and len(names) == 4
+    shipped = ROOT / "configs" / "maps"
+    names = sorted(str(p.relative_to(tmp_path)) for p in tmp_path.glob("*/*.map"))
+    assert names == sorted(str(p.relative_to(shipped)) for p in shipped.glob("*/*.map"))
+    assert len(names) == len(maps.MAPS) == 7
     for name in names:
         assert (tmp_path / name).read_text() == (shipped / name).read_text()
         layout = load_layout(str(shipped / name))
