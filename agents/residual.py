@@ -54,8 +54,7 @@ class TrackerBase:
 
     def __init__(self, planner: str = "aco") -> None:
         cfg, params = _planner_with(planner, "tracker", "residual base", "aco")
-        # turns in place beyond 60° and to 60° (no hysteresis), as when the checkpoints were
-        # trained
+        # the turn-in-place rule the checkpoints were trained with: beyond 60°, no hysteresis
         params.setdefault("rotate_threshold", math.pi / 3)
         params.setdefault("rotate_exit", params["rotate_threshold"])
         self.tracker = PurePursuitTracker(**params)
